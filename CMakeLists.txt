@@ -1,0 +1,132 @@
+cmake_minimum_required(VERSION 3.10)
+project(surgnav)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+option(SURGNAV_WERROR "Treat compiler warnings as errors (CI sets this)" OFF)
+add_compile_options(-Wall -Wextra)
+if(SURGNAV_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+set(SURGNAV_ROS_COMPONENTS
+  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
+  tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_generation)
+find_package(catkin REQUIRED COMPONENTS ${SURGNAV_ROS_COMPONENTS})
+find_package(Eigen3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+
+# Messages and services: every file in msg/ and srv/ is part of the interface.
+file(GLOB SURGNAV_MSG_FILES RELATIVE ${PROJECT_SOURCE_DIR}/msg CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/msg/*.msg)
+file(GLOB SURGNAV_SRV_FILES RELATIVE ${PROJECT_SOURCE_DIR}/srv CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/srv/*.srv)
+if(SURGNAV_MSG_FILES)
+  add_message_files(FILES ${SURGNAV_MSG_FILES})
+endif()
+if(SURGNAV_SRV_FILES)
+  add_service_files(FILES ${SURGNAV_SRV_FILES})
+endif()
+if(SURGNAV_MSG_FILES OR SURGNAV_SRV_FILES)
+  generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+  set(SURGNAV_HAVE_MESSAGES TRUE)
+endif()
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES surgnav_core
+  CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
+                 tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_runtime
+  DEPENDS EIGEN3)
+
+# ---------------------------------------------------------------------------------------------------
+# surgnav_core: ROS-free by build rule. ROS lives in /usr/include on these machines, so leaving the catkin
+# include directories out is not enough: a directory of "poison" headers that shadow every ROS header
+# (each one an #error) is searched first, so an #include <ros/...> in the core fails to compile.
+include(cmake/RosPoison.cmake)
+surgnav_make_ros_poison(${CMAKE_BINARY_DIR}/ros_poison SURGNAV_ROS_POISON_DIR)
+
+file(GLOB SURGNAV_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/core/*.cpp)
+add_library(surgnav_core ${SURGNAV_CORE_SOURCES})
+target_include_directories(surgnav_core BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+target_include_directories(surgnav_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
+target_include_directories(surgnav_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS} ${YAML_CPP_INCLUDE_DIR})
+target_link_libraries(surgnav_core PUBLIC yaml-cpp pthread)
+set_target_properties(surgnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# ---------------------------------------------------------------------------------------------------
+# The ROS layer and executables (catkin headers as system headers, so their warnings cannot fail -Werror).
+file(GLOB SURGNAV_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
+if(SURGNAV_ROS_SOURCES)
+  add_library(surgnav_ros ${SURGNAV_ROS_SOURCES})
+  target_include_directories(surgnav_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
+  target_link_libraries(surgnav_ros PUBLIC surgnav_core ${catkin_LIBRARIES})
+  if(SURGNAV_HAVE_MESSAGES)
+    add_dependencies(surgnav_ros ${PROJECT_NAME}_generate_messages_cpp)
+  endif()
+endif()
+
+# Every src/*.cpp is an executable of the same name (surgnav_node, surgnav_example, ...).
+file(GLOB SURGNAV_EXECUTABLE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+  if(TARGET surgnav_ros)
+    target_link_libraries(${name} surgnav_ros)
+  else()
+    target_link_libraries(${name} surgnav_core ${catkin_LIBRARIES})
+  endif()
+endforeach()
+
+# ---------------------------------------------------------------------------------------------------
+# Tests: test/core/*.cpp is one gtest binary without ROS (same poison rule as the core);
+# test/ros/*.test are rostests, each with the gtest source of the same name (when there is one).
+if(CATKIN_ENABLE_TESTING)
+  # SURGNAV_CORE_TEST_PATTERN narrows the core test binary to some files while developing (default: all).
+  set(SURGNAV_CORE_TEST_PATTERN "*.cpp" CACHE STRING "glob of test/core files in surgnav_core_tests")
+  file(GLOB SURGNAV_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/core/${SURGNAV_CORE_TEST_PATTERN})
+  list(APPEND SURGNAV_CORE_TEST_SOURCES ${PROJECT_SOURCE_DIR}/test/core/main.cpp)
+  list(REMOVE_DUPLICATES SURGNAV_CORE_TEST_SOURCES)
+  catkin_add_gtest(surgnav_core_tests ${SURGNAV_CORE_TEST_SOURCES}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  target_include_directories(surgnav_core_tests BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+  target_compile_definitions(surgnav_core_tests PRIVATE
+    SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SURGNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/real")
+  target_link_libraries(surgnav_core_tests surgnav_core)
+
+  find_package(rostest REQUIRED)
+  file(GLOB SURGNAV_ROSTESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros/*.test)
+  foreach(launch_file ${SURGNAV_ROSTESTS})
+    get_filename_component(name ${launch_file} NAME_WE)
+    if(EXISTS ${PROJECT_SOURCE_DIR}/test/ros/${name}.cpp)
+      add_rostest_gtest(${name} test/ros/${name}.test test/ros/${name}.cpp)
+      target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+      target_link_libraries(${name} surgnav_ros ${catkin_LIBRARIES})
+      target_compile_definitions(${name} PRIVATE SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    else()
+      add_rostest(test/ros/${name}.test)
+    endif()
+  endforeach()
+endif()
+
+# ---------------------------------------------------------------------------------------------------
+# Benchmarks: bench/*.cpp, each a Google Benchmark binary (built by `make bench`, not by `make test`).
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  file(GLOB SURGNAV_BENCH_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/bench/*.cpp)
+  add_custom_target(surgnav_benchmarks)
+  foreach(source ${SURGNAV_BENCH_SOURCES})
+    get_filename_component(name ${source} NAME_WE)
+    add_executable(${name} EXCLUDE_FROM_ALL ${source})
+    target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+    target_link_libraries(${name} surgnav_core ${catkin_LIBRARIES} benchmark::benchmark)
+    set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+    add_dependencies(surgnav_benchmarks ${name})
+  endforeach()
+endif()
+
+install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY launch config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

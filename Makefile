@@ -1,0 +1,35 @@
+# surgnav: the README's commands.
+#   make test   install what is missing, build (warnings are errors when CI=true), run every gtest and rostest
+#   make demo   the same set-up, then the main job
+#   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
+BUILD_DIR ?= $(CURDIR)/build
+# python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
+export PATH := /usr/bin:/bin:$(PATH)
+JOBS ?= 2
+WERROR := $(if $(filter true,$(CI)),ON,OFF)
+
+.PHONY: test demo bench deps configure build clean
+
+deps:
+	@bash scripts/install_deps.sh
+
+configure: deps
+	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(BUILD_DIR)/devel \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR).configure.log 2>&1 \
+	  || { cat $(BUILD_DIR).configure.log; exit 1; }
+
+build: configure
+	@cmake --build $(BUILD_DIR) -- -j$(JOBS)
+
+test: build
+	@bash scripts/run_tests.sh $(BUILD_DIR)
+
+demo: build
+	@bash scripts/run_demo.sh $(BUILD_DIR)
+
+bench: configure
+	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
+	@bash scripts/run_bench.sh $(BUILD_DIR)
+
+clean:
+	rm -rf $(BUILD_DIR) $(BUILD_DIR).configure.log

@@ -1,0 +1,47 @@
+// Error bounds at a point and for orientation (CONVENTIONS.md section 4).
+//
+//   rms        = sqrt(trace Sigma)                        expected RMS error (the literature's TRE)
+//   bound(c)   = sqrt(chi2inv(c, 3) * lambda_max(Sigma))   largest semi-axis of the c-confidence ellipsoid;
+//                                                          the sphere of that radius holds >= c of the mass
+//   worst_case = || c ||_2, c_j = sum_i |J_ji| b_i         linearised worst case over every bounded edge error
+#pragma once
+
+#include "surgnav/core/types.h"
+#include "surgnav/core/uncertain_transform.h"
+
+namespace surgnav {
+
+/// Default confidence of a bound (0.95; chi2inv(0.95, 3) = 7.814728).
+constexpr double kDefaultConfidence = 0.95;
+
+/// Chi-square quantile with 3 degrees of freedom: x such that P(chi2_3 <= x) = confidence.
+/// Computed by Newton iteration on the closed-form CDF erf(sqrt(x/2)) - sqrt(2x/pi) exp(-x/2).
+/// Throws InvalidInputError unless confidence is in (0, 1).
+double chi2inv3(double confidence);
+/// The 3-dof chi-square CDF.
+double chi2cdf3(double x);
+
+/// The three figures for one 3-vector error (position in m, or orientation in rad).
+struct ErrorFigures {
+  double rms = 0.0;         ///< sqrt(trace Sigma)
+  double bound = 0.0;       ///< sqrt(chi2inv(confidence, 3) * lambda_max(Sigma))
+  double worst_case = 0.0;  ///< || per-axis linearised worst case ||_2
+  double confidence = kDefaultConfidence;
+};
+
+double rmsError(const Mat3& Sigma);
+double confidenceBound(const Mat3& Sigma, double confidence);
+ErrorFigures errorFigures(const Mat3& Sigma, const Vec3& worst_case_axes, double confidence);
+
+/// Everything a query reports at a point q (given in the source frame) of T_target_source.
+struct PointErrorReport {
+  UncertainPoint point;     ///< the point in the target frame, its covariance and per-axis worst case
+  ErrorFigures position;    ///< m
+  ErrorFigures orientation; ///< rad, of the transform's rotation (dtheta in the target frame)
+};
+
+/// Error report of T_target_source at q_source (m) for a confidence in (0, 1).
+PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, const Vec3& q_source,
+                                  double confidence = kDefaultConfidence);
+
+}  // namespace surgnav

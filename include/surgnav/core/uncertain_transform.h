@@ -1,0 +1,117 @@
+// A rigid transform T_a_b with first-order uncertainty, and its propagation through chains.
+//
+// T_a_b maps coordinates in frame b to frame a: p_a = R p_b + t (doc/conventions.md section 2).
+//
+// Internal error model (the course notes' right perturbation): the true transform is T* = T * dT(eta),
+// dT = [Exp(alpha), eps], eta = [alpha; eps] (rotation first), expressed in the CHILD frame b.
+// covariance() is the 6x6 covariance of eta.
+//
+// Public (message) convention, CONVENTIONS.md section 3: m = [dt; dtheta] with t* = t + dt,
+// R* = Exp(dtheta) R, expressed in the PARENT frame a, ROS PoseWithCovariance order. The two are related by
+// dt = R eps, dtheta = R alpha; toMessageCovariance()/fromMessageCovariance() are the one place that converts.
+//
+// Worst-case bounds (CONVENTIONS.md section 4): every edge that enters a chain is an error source whose
+// components in the message convention are bounded, |m_i| <= b_i. A composed transform keeps, per source,
+// the Jacobian from that source's m to its own eta, so the linearised worst case at any point of the chain
+// is exact (sum of |J| b over every component of every edge), not a box of boxes.
+//
+// Edges are treated as independent (the default model of the conventions).
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "surgnav/core/types.h"
+
+namespace surgnav {
+
+/// Default multiplier k in b_i = k sigma_i for an edge given without explicit worst-case bounds.
+constexpr double kDefaultBoundSigmas = 3.0;
+
+/// One bounded error source of a transform: eta = sum over sources of J * m_source, |m_source_i| <= bound_i.
+struct ErrorSource {
+  Mat6 J;      ///< d(eta of this transform) / d(m of the source edge), m in the source's message convention.
+  Vec6 bound;  ///< per-component bound on the source's m = [dt (m); dtheta (rad)].
+};
+
+/// A point in some frame with its 3x3 covariance (m^2) and the linearised map from every error source.
+struct UncertainPoint {
+  Vec3 position = Vec3::Zero();         ///< m
+  Mat3 covariance = Mat3::Zero();       ///< m^2
+  Vec3 worst_case_axes = Vec3::Zero();  ///< per-axis linearised worst case c_j = sum_i |J_ji| b_i (m)
+};
+
+class UncertainTransform {
+ public:
+  /// The identity, exact.
+  UncertainTransform();
+
+  /// An exact transform (no error sources). Validates R (orthonormal) and t (finite).
+  UncertainTransform(const Mat3& R, const Vec3& t);
+
+  /// A measured edge with its covariance in the PUBLIC (message) convention, [dt; dtheta] in the parent
+  /// frame, m^2 / rad^2, and optional per-component worst-case bounds in the same convention (m, rad). Without
+  /// bounds, b_i = bound_sigmas * sqrt(cov_message(i, i)). Validates everything (InvalidInputError names the
+  /// field: rotation, translation, covariance, bounds).
+  static UncertainTransform fromMessage(const Mat3& R, const Vec3& t, const Mat6& cov_message,
+                                        const std::optional<Vec6>& bounds = std::nullopt,
+                                        double bound_sigmas = kDefaultBoundSigmas);
+
+  /// As fromMessage, with the covariance of the INTERNAL right perturbation eta = [alpha; eps] (child frame).
+  static UncertainTransform fromInternal(const Mat3& R, const Vec3& t, const Mat6& cov_internal,
+                                         const std::optional<Vec6>& bounds_message = std::nullopt,
+                                         double bound_sigmas = kDefaultBoundSigmas);
+
+  const Mat3& rotation() const { return R_; }
+  const Vec3& translation() const { return t_; }
+  Eigen::Isometry3d isometry() const;
+  /// Covariance of the internal right perturbation eta = [alpha; eps] (rad^2, m^2, child frame).
+  const Mat6& covariance() const { return cov_; }
+  /// Covariance in the public message convention: [dt; dtheta] in the parent frame.
+  Mat6 messageCovariance() const;
+  const std::vector<ErrorSource>& errorSources() const { return sources_; }
+
+  /// T_a_c = T_a_b * T_b_c: Sigma_ac = Ad(T_bc^-1) Sigma_ab Ad(T_bc^-1)^T + Sigma_bc.
+  UncertainTransform operator*(const UncertainTransform& T_b_c) const;
+  /// T_b_a = T_a_b^-1 = [R^T, -R^T t]: Sigma_ba = Ad(T_ab) Sigma_ab Ad(T_ab)^T.
+  UncertainTransform inverse() const;
+
+  /// p_a = T_a_b * q_b for an exact point q_b (m).
+  Vec3 transformPoint(const Vec3& q_b) const { return R_ * q_b + t_; }
+  /// The point q_b with its covariance Sigma_q (in frame b) mapped into frame a with the lever-arm term:
+  /// Sigma_x = R (skew(q) S_aa skew(q)^T - skew(q) S_ae - S_ea skew(q)^T + S_ee) R^T + R Sigma_q R^T.
+  UncertainPoint transformPoint(const Vec3& q_b, const Mat3& Sigma_q_b) const;
+  /// Jacobian of the point x_a = T_a_b * q_b with respect to eta: R [-skew(q), I].
+  Mat36 pointJacobian(const Vec3& q_b) const;
+
+  /// Orientation error of T in the parent frame: covariance of dtheta (rad^2) and per-axis worst case (rad).
+  Mat3 orientationCovariance() const;
+  Vec3 orientationWorstCaseAxes() const;
+
+ private:
+  UncertainTransform(const Mat3& R, const Vec3& t, const Mat6& cov, std::vector<ErrorSource> sources);
+
+  Mat3 R_;
+  Vec3 t_;
+  Mat6 cov_;
+  std::vector<ErrorSource> sources_;
+};
+
+/// T_a_b = T_w_a^-1 * T_w_b: the pose of b in a, given both in a common frame w.
+UncertainTransform between(const UncertainTransform& T_w_a, const UncertainTransform& T_w_b);
+
+/// SE(3) adjoint for the [rotation; translation] ordering: Ad(T) = [R 0; skew(t) R  R],
+/// so that T Exp(eta) T^-1 = Exp(Ad(T) eta).
+Mat6 adjoint(const Mat3& R, const Vec3& t);
+
+/// The one conversion between the internal right perturbation (eta = [alpha; eps], child frame) and the
+/// public message convention (m = [dt; dtheta], parent frame): m = P(R) eta with P = [0 R; R 0].
+Mat6 messageFromInternalJacobian(const Mat3& R);
+Mat6 toMessageCovariance(const Mat3& R, const Mat6& cov_internal);
+Mat6 fromMessageCovariance(const Mat3& R, const Mat6& cov_message);
+
+/// Throws InvalidInputError naming `what` unless C is finite, symmetric (relative 1e-9) and positive
+/// semi-definite (smallest eigenvalue >= -1e-12 * largest).
+void checkCovariance(const Eigen::Ref<const Eigen::MatrixXd>& C, const std::string& what);
+
+}  // namespace surgnav

@@ -1,0 +1,41 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>surgnav</name>
+  <version>0.1.0</version>
+  <description>
+    Surgical navigation frame graph with uncertainty: chained poses of tracked tools, calibrations and
+    registrations, with covariance, confidence and worst-case error bounds propagated along each chain.
+  </description>
+  <maintainer email="surgnav@example.org">surgnav developers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+
+  <build_depend>message_generation</build_depend>
+  <build_export_depend>message_runtime</build_export_depend>
+  <exec_depend>message_runtime</exec_depend>
+
+  <depend>roscpp</depend>
+  <depend>std_msgs</depend>
+  <depend>std_srvs</depend>
+  <depend>geometry_msgs</depend>
+  <depend>visualization_msgs</depend>
+  <depend>diagnostic_msgs</depend>
+  <depend>tf2</depend>
+  <depend>tf2_ros</depend>
+  <depend>tf2_msgs</depend>
+  <depend>tf2_eigen</depend>
+  <depend>tf2_geometry_msgs</depend>
+  <depend>rosbag</depend>
+  <depend>eigen</depend>
+  <depend>yaml-cpp</depend>
+
+  <exec_depend>roslaunch</exec_depend>
+  <exec_depend>rosbash</exec_depend>
+
+  <test_depend>rostest</test_depend>
+  <test_depend>gtest</test_depend>
+  <test_depend>benchmark</test_depend>
+  <test_depend>python3-rospy</test_depend>
+  <test_depend>python3-rosbag</test_depend>
+</package>

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Builds the test targets, runs every gtest and rostest through catkin's run_tests, and prints the closing
+# summary "N passed, N failed" from the JUnit results. Exits non-zero on any failure or when no test ran.
+set -uo pipefail
+build_dir=${1:-build}
+results="$build_dir/test_results"
+rm -rf "$results"
+# shellcheck disable=SC1091
+set +u; source "$build_dir/devel/setup.bash"; set -u
+cmake --build "$build_dir" --target tests -- -j"${JOBS:-2}" || { echo "0 passed, 1 failed (test build)"; exit 1; }
+cmake --build "$build_dir" --target run_tests -- -j1
+/usr/bin/python3 "$(dirname "$0")/test_summary.py" "$results"
