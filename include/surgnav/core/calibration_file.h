@@ -1,0 +1,137 @@
+// Persistence of calibrations and registrations: the calibration file (CONVENTIONS.md section 7).
+//
+// A YAML file of static edges T_parent_child with covariance and provenance, written atomically and never
+// lost on a crash:
+//
+//   # surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h)
+//   format: surgnav_calibration
+//   version: 1
+//   saved: "2024-05-01T12:00:00Z"            # ISO 8601 UTC
+//   entries:
+//     - parent: pointer
+//       child: pointer_tip
+//       translation: [0.0012, -0.0003, -0.1601]    # t_parent_child, m
+//       rotation: [0, 0, 0, 1]                      # R_parent_child, unit quaternion x y z w (|q| = 1 +- 1e-6)
+//       covariance: [36 numbers]                    # row-major over [dx dy dz drx dry drz], dt and dtheta in
+//                                                   # the PARENT frame (CONVENTIONS.md section 3); m^2, rad^2
+//       bounds: [6 numbers]                         # optional worst-case bounds (m, rad), each >= 0
+//       provenance:
+//         date: "2024-05-01T12:00:00Z"              # ISO 8601 UTC of the calibration
+//         method: pivot                             # pivot | paired_point | set_transform | manual | ...
+//         samples: 412                              # poses / fiducials used (>= 0)
+//         residual: 0.00031                         # RMS fit residual, m (>= 0; pivot RMS, FRE, ...)
+//         note: ""                                  # optional free text
+//   checksum: "crc32:1a2b3c4d"                      # CRC-32 of every byte before this line
+//
+// Doubles are written with 17 significant digits, so values round-trip exactly. The checksum line is last:
+// a truncated or partially written file has none (or a wrong one) and is refused. A hand-written file may
+// say `checksum: none` to skip the check (every entry is still validated). Unknown keys are refused.
+//
+// Saving (saveCalibrationFile): the new content is written to a temp file in the same directory, fsync'ed,
+// read back and checked, then renamed over the target, and the directory is fsync'ed. Exactly one backup
+// <file>.bak holds the previous good file: before the rename the current file, if it loads and validates, is
+// copied to <file>.bak (atomically, same temp/fsync/rename steps). A current file that is corrupt is NOT
+// copied over the backup (the good backup stays); it is moved aside to <file>.corrupt for inspection.
+// At every instant the target is either the old or the new complete file. Saves within one process are
+// serialised by a mutex; concurrent writers in different processes are not supported.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "surgnav/core/scene_config.h"
+#include "surgnav/core/types.h"
+
+namespace surgnav {
+
+/// Format version written by this code; files with a higher version are refused.
+constexpr int kCalibrationFormatVersion = 1;
+
+struct CalibrationProvenance {
+  std::string date;       ///< ISO 8601 UTC, e.g. "2024-05-01T12:00:00Z"
+  std::string method;     ///< pivot, paired_point, set_transform, manual, ...
+  int64_t samples = 0;    ///< number of poses / fiducials / samples used
+  double residual = 0.0;  ///< RMS residual of the fit (m)
+  std::string note;       ///< free text (optional)
+};
+
+/// One stored static edge T_parent_child.
+struct CalibrationEntry {
+  std::string parent;
+  std::string child;
+  Mat3 rotation = Mat3::Identity();  ///< R_parent_child
+  Vec3 translation = Vec3::Zero();   ///< t_parent_child (m)
+  Mat6 covariance = Mat6::Zero();    ///< message convention (CONVENTIONS.md section 3), parent frame
+  std::optional<Vec6> bounds;        ///< worst-case per component (m, rad)
+  CalibrationProvenance provenance;
+};
+
+struct CalibrationData {
+  int version = kCalibrationFormatVersion;
+  std::string saved;  ///< ISO 8601 UTC time of the save that wrote the file (set by saveCalibrationFile)
+  std::vector<CalibrationEntry> entries;
+
+  /// The entry whose child is `child`, or nullptr.
+  const CalibrationEntry* find(const std::string& child) const;
+  /// Replaces the entry with the same child, or appends it.
+  void upsert(const CalibrationEntry& entry);
+  /// Removes the entry with this child; returns whether there was one.
+  bool remove(const std::string& child);
+};
+
+/// The file text (with its checksum line). Validates every entry first (ConfigError naming the entry).
+std::string serializeCalibration(const CalibrationData& data);
+/// Parses and validates file text; `name` (e.g. the path) prefixes every error message.
+CalibrationData parseCalibration(const std::string& text, const std::string& name);
+/// Reads and validates one file. ConfigError "calibration file '<path>': <problem> (line N)" when it is
+/// missing, unreadable, truncated, corrupt (checksum) or invalid (entry named).
+CalibrationData loadCalibrationFile(const std::string& path);
+
+struct CalibrationSaveResult {
+  bool backup_updated = false;  ///< the previous good file was copied to <file>.bak
+  bool previous_corrupt = false;  ///< the previous file was corrupt: backup kept, file moved aside
+  std::string corrupt_path;     ///< where the corrupt previous file went (<file>.corrupt), when it was
+  std::string saved;            ///< ISO 8601 UTC time written into the file
+};
+
+/// Atomic save as described above; sets data.saved in the written file. Creates missing parent directories.
+/// Throws ConfigError naming the file and the failing step (nothing is replaced then).
+CalibrationSaveResult saveCalibrationFile(const std::string& path, const CalibrationData& data);
+
+enum class CalibrationSource { Main, Backup, None };
+std::string toString(CalibrationSource source);
+
+struct CalibrationLoadResult {
+  CalibrationData data;
+  CalibrationSource source = CalibrationSource::None;  ///< None: neither file exists (first start)
+  std::string path_used;   ///< file that was loaded (empty for None)
+  std::string main_error;  ///< why the main file was not used, when source == Backup
+};
+
+/// Loads <path>; when it is missing or refused, falls back to <path>.bak (and says so). Throws ConfigError
+/// with both problems when the main file is refused and the backup is missing or refused too.
+CalibrationLoadResult loadCalibrationWithFallback(const std::string& path);
+
+/// <path>.bak
+std::string calibrationBackupPath(const std::string& path);
+/// <path>.corrupt
+std::string calibrationCorruptPath(const std::string& path);
+/// Current time as ISO 8601 UTC, "YYYY-MM-DDTHH:MM:SSZ".
+std::string isoTimestampUtc();
+/// CRC-32 (IEEE 802.3, reflected, as zlib) of a byte string.
+uint32_t crc32(const std::string& bytes);
+
+/// Static edge <-> calibration entry.
+StaticEdgeConfig toStaticEdge(const CalibrationEntry& entry);
+CalibrationEntry toCalibrationEntry(const StaticEdgeConfig& edge, const CalibrationProvenance& provenance);
+
+/// Applies stored entries to a scene: each replaces the static edge with the same child (its parent may
+/// change) or adds a new static frame; placeholders replaced this way are no longer placeholders. Refuses
+/// (ConfigError naming the entry) an entry for a tracked frame, and re-validates the scene (unknown parent,
+/// loop). Returns one line per applied entry, for the log.
+std::vector<std::string> applyCalibration(SceneConfig& scene, const CalibrationData& data,
+                                          const std::string& name = "calibration file");
+
+}  // namespace surgnav

@@ -1,0 +1,192 @@
+// Scene configuration: frames, tracked bodies, static edges, watches, the calibration file.
+//
+// A scene YAML (config/default_scene.yaml is the reference) is parsed into the plain structs below and
+// validated once, at load: an unknown key, an unknown parent, a duplicate frame, a second parent, a loop, a
+// bad covariance, an unknown message type, a bad confidence, a non-unit quaternion, a negative max_age ...
+// throw ConfigError whose message names the entry, e.g.
+//   scene 'default_scene.yaml': tracked body 'pointer': unknown message type 'PoseArray' (expected
+//   PoseStamped, TransformStamped or PoseWithCovarianceStamped)
+// ROS-free (yaml-cpp and Eigen only). Units: metres, radians, seconds (REP 103); a tracker that reports
+// millimetres declares unit_scale: 0.001 and is converted once, at the ROS boundary.
+//
+// Schema (every key optional unless marked required; unknown keys are refused):
+//
+//   frames:                      # frames that are not the child of a tracked body or static edge (roots),
+//     - name: tracker            # or any frame, to state its parent explicitly (checked against the edge)
+//       parent: ""               # empty / absent = a root
+//   tracked_bodies:
+//     - frame: pointer           # required; the body frame (child of the tracked edge)
+//       parent: tracker          # required; the tracker frame (header.frame_id of the messages)
+//       topic: /ndi/pointer      # required
+//       message_type: PoseStamped  # PoseStamped | TransformStamped | PoseWithCovarianceStamped
+//       frame_id: tracker        # expected header.frame_id of the messages; default = parent
+//       max_age: 0.2             # s, >= 0; newest sample older than this = STALE (0 = never stale)
+//       unit_scale: 1.0          # > 0; message translation * unit_scale = metres (0.001 for mm)
+//       error_model:             # required
+//         type: markers          # fixed | message | markers
+//         # fixed:   covariance: [36 numbers] (row-major, [dx dy dz drx dry drz] in the parent frame,
+//         #          CONVENTIONS.md section 3) or sigmas: [6 numbers] (m, rad; diagonal), optional bounds: [6]
+//         # message: the PoseWithCovarianceStamped's own covariance (needs that message type)
+//         # markers: markers: [[x, y, z], ...] (body frame, m, >= 3, not collinear) and either
+//         #          fle_rms: 0.00025 (3-D RMS per marker, m: per-axis sigma = fle_rms / sqrt(3)) or
+//         #          fle_sigma: (per-axis sigma, m) or marker_covariances: [[9 numbers], ...] (m^2, row-major, in the
+//         #          TRACKER (parent) frame, as body_error_model.h takes them)
+//   static_edges:
+//     - parent: pointer          # required
+//       child: pointer_tip       # required
+//       translation: [0, 0, -0.15]        # m, default 0
+//       quaternion: [0, 0, 0, 1]          # x y z w (Hamilton, unit within 1e-3, then normalised) or
+//       rpy: [0, 0, 0]                    # rad, R = Rz(yaw) Ry(pitch) Rx(roll); not both; default identity
+//       covariance: [36] | sigmas: [6]    # as for a fixed error model; default 0 (exact)
+//       bounds: [6]                       # optional worst-case bounds (m, rad), each >= 0
+//       placeholder: false                # true = stands in until a calibration/registration replaces it
+//   watches:
+//     - name: pointer_tip_in_ct  # required, [A-Za-z][A-Za-z0-9_]* (also the ~<name>/pose topic)
+//       target: ct               # required, a known frame
+//       source: pointer_tip      # required, a known frame
+//       point: [0, 0, 0]         # m, in the source frame
+//       confidence: 0.95         # in (0, 1)
+//       mode: on_update          # on_update | rate
+//       rate: 0                  # Hz; required > 0 for mode rate; with on_update, > 0 = also at this rate
+//   calibration_file: ~/.ros/surgnav/calibration.yaml   # "" = no persistence; "~/" = $HOME; a relative
+//                                                       # path is relative to the scene file's directory
+//   bound_sigmas: 3              # k in b_i = k sigma_i (CONVENTIONS.md section 4), > 0
+//   interpolation:
+//     max_gap: 0.5               # s, largest gap between two samples interpolated across (> 0)
+//     extrapolation_tolerance: 0.005  # s, how far outside a buffer a query may fall (>= 0)
+//     max_rotation_warning: 0.1745    # rad, warn when interpolating across more than this (> 0)
+//     buffer_duration: 10.0      # s, history kept per tracked edge (> 0)
+//
+// The frames form a forest: every frame has at most one parent, every parent is a declared frame (a frames
+// entry or the child of an edge), and no chain of parents loops. Frames are reported in tree order.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "surgnav/core/types.h"
+
+namespace YAML {
+class Node;
+}
+
+namespace surgnav {
+
+/// Message type a tracked body's topic carries (header.frame_id = tracker frame).
+enum class TrackerMessageType { PoseStamped, TransformStamped, PoseWithCovarianceStamped };
+/// "PoseStamped", "TransformStamped", "PoseWithCovarianceStamped".
+std::string toString(TrackerMessageType type);
+
+/// How a tracked body's pose covariance is obtained.
+enum class BodyErrorModelType {
+  Fixed,    ///< a configured 6x6 covariance (message convention)
+  Message,  ///< the covariance carried by each PoseWithCovarianceStamped
+  Markers,  ///< from the marker geometry and the marker FLE (body_error_model.h)
+};
+/// "fixed", "message", "markers".
+std::string toString(BodyErrorModelType type);
+
+struct BodyErrorModelConfig {
+  BodyErrorModelType type = BodyErrorModelType::Fixed;
+  /// Fixed: covariance of T_parent_body in the PUBLIC message convention (CONVENTIONS.md section 3):
+  /// row-major over [dx, dy, dz, drx, dry, drz], dt and dtheta in the parent (tracker) frame; m^2, m rad, rad^2.
+  Mat6 covariance = Mat6::Zero();
+  /// Fixed: optional worst-case bounds per component of the same vector (m, rad).
+  std::optional<Vec6> bounds;
+  /// Markers: marker positions in the body frame (m).
+  std::vector<Vec3> markers;
+  /// Markers: 3x3 FLE covariance of each marker in the TRACKER (parent) frame (m^2), same order as markers,
+  /// as markerBodyErrorModel() takes them. Always filled when type == Markers (from fle_rms, fle_sigma or
+  /// marker_covariances); isotropic when fle_rms or fle_sigma was given.
+  std::vector<Mat3> marker_covariances;
+  /// Markers: 3-D RMS FLE per marker as configured (m), sqrt(trace) of the mean marker covariance.
+  double fle_rms = 0.0;
+};
+
+struct TrackedBodyConfig {
+  std::string frame;   ///< body frame (child of the tracked edge T_parent_frame)
+  std::string parent;  ///< tracker frame
+  std::string topic;
+  TrackerMessageType message_type = TrackerMessageType::PoseStamped;
+  std::string frame_id;      ///< expected header.frame_id of the messages (default: parent)
+  double max_age = 0.2;      ///< s; 0 = never stale
+  double unit_scale = 1.0;   ///< message translation units -> metres
+  BodyErrorModelConfig error_model;
+};
+
+struct StaticEdgeConfig {
+  std::string parent;
+  std::string child;
+  Mat3 rotation = Mat3::Identity();  ///< R_parent_child
+  Vec3 translation = Vec3::Zero();   ///< t_parent_child (m)
+  Mat6 covariance = Mat6::Zero();    ///< message convention (CONVENTIONS.md section 3), parent frame
+  std::optional<Vec6> bounds;        ///< worst-case per component (m, rad)
+  bool placeholder = false;          ///< stands in until a calibration/registration replaces it
+};
+
+enum class WatchMode { OnUpdate, Rate };
+
+struct WatchConfig {
+  std::string name;
+  std::string target;
+  std::string source;
+  Vec3 point = Vec3::Zero();  ///< in the source frame (m)
+  double confidence = 0.95;   ///< in (0, 1)
+  WatchMode mode = WatchMode::OnUpdate;
+  double rate = 0.0;          ///< Hz; > 0 for Rate; with OnUpdate, > 0 means also publish at this rate
+};
+
+struct InterpolationConfig {
+  double max_gap = 0.5;                    ///< s
+  double extrapolation_tolerance = 0.005;  ///< s
+  double max_rotation_warning = 0.17453292519943295;  ///< rad (10 degrees)
+  double buffer_duration = 10.0;           ///< s
+};
+
+struct FrameConfig {
+  std::string name;
+  std::string parent;  ///< empty for a root
+  enum class Kind { Root, Tracked, Static } kind = Kind::Root;
+};
+
+struct SceneConfig {
+  /// Every frame, in tree order (each parent before its children), with its resolved parent and kind.
+  std::vector<FrameConfig> frames;
+  std::vector<TrackedBodyConfig> tracked_bodies;
+  std::vector<StaticEdgeConfig> static_edges;
+  std::vector<WatchConfig> watches;
+  std::string calibration_file;  ///< resolved path ("" = no persistence)
+  double bound_sigmas = 3.0;
+  InterpolationConfig interpolation;
+  std::string source_name;       ///< where the scene came from (file path or a caller-given name)
+
+  const FrameConfig* findFrame(const std::string& name) const;
+  const TrackedBodyConfig* findTrackedBody(const std::string& frame) const;
+  /// The static edge whose child is `child`, or nullptr.
+  const StaticEdgeConfig* findStaticEdge(const std::string& child) const;
+  StaticEdgeConfig* findStaticEdge(const std::string& child);
+  const WatchConfig* findWatch(const std::string& name) const;
+};
+
+/// Parses and validates a scene from YAML text. `source_name` names it in error messages; relative
+/// calibration_file paths are resolved against `base_dir` (empty = left relative).
+SceneConfig parseSceneConfig(const std::string& yaml_text, const std::string& source_name = "scene",
+                             const std::string& base_dir = "");
+/// As above, from an already parsed YAML node (e.g. the node's rosparam tree converted to YAML).
+SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name = "scene",
+                             const std::string& base_dir = "");
+/// Reads, parses and validates a scene file; relative calibration_file paths resolve against its directory.
+SceneConfig loadSceneConfigFile(const std::string& path);
+
+/// Re-checks the structure of a (possibly modified) scene: frames, parents, loops, covariances, watches.
+/// Rebuilds `frames` in tree order. Throws ConfigError naming the entry.
+void validateSceneConfig(SceneConfig& scene);
+
+/// A multi-line human-readable summary of the resolved scene (for the node's start-up log).
+std::string describeScene(const SceneConfig& scene);
+
+/// Expands a leading "~/" with $HOME and resolves a relative path against base_dir (when non-empty).
+std::string resolveConfigPath(const std::string& path, const std::string& base_dir);
+
+}  // namespace surgnav

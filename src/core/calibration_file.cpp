@@ -1,0 +1,571 @@
+// Calibration file: format, validation, atomic save with one backup (see calibration_file.h).
+#include "surgnav/core/calibration_file.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <array>
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <ctime>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/rotation.h"
+#include "surgnav/core/uncertain_transform.h"
+
+namespace surgnav {
+
+namespace {
+
+constexpr double kFileQuaternionTolerance = 1e-6;
+const char* const kFormatName = "surgnav_calibration";
+const char* const kChecksumKey = "checksum:";
+
+std::mutex g_save_mutex;
+
+std::string lineOf(const YAML::Node& n) {
+  if (!n.IsDefined() || n.Mark().is_null()) return "";
+  return " (line " + std::to_string(n.Mark().line + 1) + ")";
+}
+
+struct Ctx {
+  std::string name;
+  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const {
+    throw ConfigError(name + ": " + msg + lineOf(at));
+  }
+};
+
+std::string fmt(double x) {
+  std::ostringstream o;
+  o.precision(17);
+  o << x;
+  return o.str();
+}
+
+std::string quoted(const std::string& s) {
+  YAML::Emitter e;
+  e << YAML::DoubleQuoted << s;
+  return e.c_str();
+}
+
+template <typename It>
+std::string flowList(It begin, It end) {
+  std::string out = "[";
+  for (It it = begin; it != end; ++it) out += (it == begin ? "" : ", ") + fmt(*it);
+  return out + "]";
+}
+
+std::string entryName(const CalibrationEntry& e) { return "entry '" + e.parent + " -> " + e.child + "'"; }
+
+void validateEntry(const CalibrationEntry& e, const std::string& where, const Ctx& ctx,
+                   const YAML::Node& at = YAML::Node()) {
+  const std::string name = where.empty() ? entryName(e) : where;
+  if (e.parent.empty() || e.child.empty()) ctx.fail(name + ": parent and child must be non-empty", at);
+  if (e.parent == e.child) ctx.fail(name + ": parent and child are the same frame", at);
+  try {
+    checkRotation(e.rotation, "rotation");
+    checkFinite(e.translation, "translation");
+    checkCovariance(e.covariance, "covariance");
+    if (e.bounds) {
+      checkFinite(*e.bounds, "bounds");
+      if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
+    }
+  } catch (const InvalidInputError& ex) {
+    ctx.fail(name + ": " + ex.what(), at);
+  }
+  const auto& p = e.provenance;
+  if (p.samples < 0) ctx.fail(name + ": provenance samples must be >= 0", at);
+  if (!std::isfinite(p.residual) || p.residual < 0.0) ctx.fail(name + ": provenance residual must be finite and >= 0 m", at);
+}
+
+void checkKeys(const Ctx& ctx, const YAML::Node& node, const std::string& what, const std::vector<std::string>& allowed,
+               const std::vector<std::string>& required) {
+  if (!node.IsMap()) ctx.fail(what + ": must be a map", node);
+  for (const auto& kv : node) {
+    const std::string k = kv.first.Scalar();
+    bool ok = false;
+    for (const auto& a : allowed) ok = ok || a == k;
+    if (!ok) ctx.fail(what + ": unknown key '" + k + "'", kv.first);
+  }
+  for (const auto& r : required)
+    if (!node[r].IsDefined() || node[r].IsNull()) ctx.fail(what + ": missing key '" + r + "'", node);
+}
+
+double num(const Ctx& ctx, const YAML::Node& n, const std::string& what) {
+  double x = 0.0;
+  try {
+    if (!n.IsScalar()) throw YAML::Exception(n.Mark(), "not a scalar");
+    x = n.as<double>();
+  } catch (const YAML::Exception&) {
+    ctx.fail(what + " must be a number", n);
+  }
+  if (!std::isfinite(x)) ctx.fail(what + " must be finite", n);
+  return x;
+}
+
+std::vector<double> nums(const Ctx& ctx, const YAML::Node& n, const std::string& what, size_t size) {
+  if (!n.IsSequence() || n.size() != size) ctx.fail(what + " must be a list of " + std::to_string(size) + " numbers", n);
+  std::vector<double> v;
+  for (size_t i = 0; i < size; ++i) v.push_back(num(ctx, n[i], what + "[" + std::to_string(i) + "]"));
+  return v;
+}
+
+std::string str(const Ctx& ctx, const YAML::Node& n, const std::string& what) {
+  if (!n.IsDefined() || n.IsNull()) return "";
+  if (!n.IsScalar()) ctx.fail(what + " must be a string", n);
+  return n.Scalar();
+}
+
+std::string dirName(const std::string& path) {
+  const auto pos = path.find_last_of('/');
+  if (pos == std::string::npos) return ".";
+  if (pos == 0) return "/";
+  return path.substr(0, pos);
+}
+
+std::string baseName(const std::string& path) {
+  const auto pos = path.find_last_of('/');
+  return pos == std::string::npos ? path : path.substr(pos + 1);
+}
+
+bool fileExists(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+std::string errnoText() { return std::strerror(errno); }
+
+/// Reads a whole file; false when it cannot be opened.
+bool readFile(const std::string& path, std::string& out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::ostringstream buf;
+  buf << in.rdbuf();
+  out = buf.str();
+  return !in.bad();
+}
+
+void mkdirs(const std::string& dir, const std::string& file) {
+  if (dir.empty() || dir == "." || dir == "/" || fileExists(dir)) return;
+  mkdirs(dirName(dir), file);
+  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
+    throw ConfigError("calibration file '" + file + "': cannot create directory '" + dir + "': " + errnoText());
+  }
+}
+
+void fsyncDir(const std::string& dir, const std::string& file) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd < 0) throw ConfigError("calibration file '" + file + "': cannot open directory '" + dir + "': " + errnoText());
+  const int rc = ::fsync(fd);
+  const std::string err = errnoText();
+  ::close(fd);
+  if (rc != 0) throw ConfigError("calibration file '" + file + "': fsync of directory '" + dir + "' failed: " + err);
+}
+
+/// Writes `bytes` to a new temp file next to `target`, fsyncs it and returns its path.
+std::string writeTemp(const std::string& target, const std::string& bytes, const std::string& file) {
+  std::string templ = dirName(target) + "/." + baseName(target) + ".tmp.XXXXXX";
+  std::vector<char> buf(templ.begin(), templ.end());
+  buf.push_back('\0');
+  const int fd = ::mkstemp(buf.data());
+  if (fd < 0) throw ConfigError("calibration file '" + file + "': cannot create temp file '" + templ + "': " + errnoText());
+  const std::string tmp(buf.data());
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const std::string err = errnoText();
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      throw ConfigError("calibration file '" + file + "': write to temp file '" + tmp + "' failed: " + err);
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    const std::string err = errnoText();
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw ConfigError("calibration file '" + file + "': fsync of temp file '" + tmp + "' failed: " + err);
+  }
+  if (::close(fd) != 0) {
+    const std::string err = errnoText();
+    ::unlink(tmp.c_str());
+    throw ConfigError("calibration file '" + file + "': close of temp file '" + tmp + "' failed: " + err);
+  }
+  return tmp;
+}
+
+void renameOver(const std::string& from, const std::string& to, const std::string& file) {
+  if (::rename(from.c_str(), to.c_str()) != 0) {
+    const std::string err = errnoText();
+    ::unlink(from.c_str());
+    throw ConfigError("calibration file '" + file + "': rename '" + from + "' -> '" + to + "' failed: " + err);
+  }
+}
+
+}  // namespace
+
+uint32_t crc32(const std::string& bytes) {
+  static const std::array<uint32_t, 256> table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (unsigned char ch : bytes) c = table[(c ^ ch) & 0xFFu] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+std::string isoTimestampUtc() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string calibrationBackupPath(const std::string& path) { return path + ".bak"; }
+std::string calibrationCorruptPath(const std::string& path) { return path + ".corrupt"; }
+
+std::string toString(CalibrationSource source) {
+  switch (source) {
+    case CalibrationSource::Main: return "main";
+    case CalibrationSource::Backup: return "backup";
+    case CalibrationSource::None: return "none";
+  }
+  return "?";
+}
+
+const CalibrationEntry* CalibrationData::find(const std::string& child) const {
+  for (const auto& e : entries)
+    if (e.child == child) return &e;
+  return nullptr;
+}
+
+void CalibrationData::upsert(const CalibrationEntry& entry) {
+  for (auto& e : entries) {
+    if (e.child == entry.child) {
+      e = entry;
+      return;
+    }
+  }
+  entries.push_back(entry);
+}
+
+bool CalibrationData::remove(const std::string& child) {
+  for (auto it = entries.begin(); it != entries.end(); ++it) {
+    if (it->child == child) {
+      entries.erase(it);
+      return true;
+    }
+  }
+  return false;
+}
+
+std::string serializeCalibration(const CalibrationData& data) {
+  const Ctx ctx{"calibration data"};
+  for (size_t i = 0; i < data.entries.size(); ++i) {
+    validateEntry(data.entries[i], "", ctx);
+    for (size_t j = 0; j < i; ++j)
+      if (data.entries[j].child == data.entries[i].child)
+        ctx.fail(entryName(data.entries[i]) + ": duplicate child frame '" + data.entries[i].child + "'");
+  }
+  std::ostringstream o;
+  o << "# surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h).\n"
+    << "# Static edges T_parent_child: translation m, rotation quaternion x y z w, covariance row-major over\n"
+    << "# [dx dy dz drx dry drz] with dt, dtheta in the parent frame (m^2, rad^2). Edit only with care: the\n"
+    << "# checksum covers every byte above it (write `checksum: none` to skip it for a hand-edited file).\n"
+    << "format: " << kFormatName << "\n"
+    << "version: " << kCalibrationFormatVersion << "\n"
+    << "saved: " << quoted(data.saved) << "\n";
+  if (data.entries.empty()) {
+    o << "entries: []\n";
+  } else {
+    o << "entries:\n";
+  }
+  for (const auto& e : data.entries) {
+    const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation));
+    std::vector<double> cov(36);
+    for (int r = 0; r < 6; ++r)
+      for (int c = 0; c < 6; ++c) cov[6 * r + c] = e.covariance(r, c);
+    o << "  - parent: " << quoted(e.parent) << "\n"
+      << "    child: " << quoted(e.child) << "\n"
+      << "    translation: " << flowList(e.translation.data(), e.translation.data() + 3) << "\n"
+      << "    rotation: " << flowList(q.data(), q.data() + 4) << "\n"
+      << "    covariance: " << flowList(cov.begin(), cov.end()) << "\n";
+    if (e.bounds) o << "    bounds: " << flowList(e.bounds->data(), e.bounds->data() + 6) << "\n";
+    o << "    provenance:\n"
+      << "      date: " << quoted(e.provenance.date) << "\n"
+      << "      method: " << quoted(e.provenance.method) << "\n"
+      << "      samples: " << e.provenance.samples << "\n"
+      << "      residual: " << fmt(e.provenance.residual) << "\n"
+      << "      note: " << quoted(e.provenance.note) << "\n";
+  }
+  std::string body = o.str();
+  char sum[16];
+  std::snprintf(sum, sizeof(sum), "%08x", crc32(body));
+  return body + kChecksumKey + " \"crc32:" + sum + "\"\n";
+}
+
+CalibrationData parseCalibration(const std::string& text, const std::string& name) {
+  const Ctx ctx{name};
+  if (text.empty()) ctx.fail("empty file");
+  // The checksum line is the last line: find it, check that nothing but whitespace follows it.
+  size_t pos = text.rfind(std::string("\n") + kChecksumKey);
+  size_t line_start = pos == std::string::npos ? (text.rfind(kChecksumKey, 0) == 0 ? 0 : std::string::npos) : pos + 1;
+  if (line_start == std::string::npos) {
+    ctx.fail("no checksum line at the end (truncated or partially written file)");
+  }
+  const std::string body = text.substr(0, line_start);
+  std::string line = text.substr(line_start);
+  const size_t nl = line.find('\n');
+  if (nl != std::string::npos) {
+    if (line.find_first_not_of(" \t\r\n", nl) != std::string::npos)
+      ctx.fail("content after the checksum line (line " +
+               std::to_string(std::count(body.begin(), body.end(), '\n') + 2) + ")");
+    line = line.substr(0, nl);
+  }
+  YAML::Node sum_node;
+  try {
+    sum_node = YAML::Load(line)["checksum"];
+  } catch (const YAML::Exception&) {
+    ctx.fail("unreadable checksum line '" + line + "'");
+  }
+  const std::string sum = sum_node.IsScalar() ? sum_node.Scalar() : "";
+  if (sum != "none") {
+    if (sum.rfind("crc32:", 0) != 0 || sum.size() != 14) ctx.fail("malformed checksum '" + sum + "' (expected crc32:xxxxxxxx)");
+    char expect[16];
+    std::snprintf(expect, sizeof(expect), "%08x", crc32(body));
+    if (sum.substr(6) != expect) {
+      ctx.fail("checksum mismatch (file says " + sum.substr(6) + ", content gives " + expect +
+               "): the file is corrupt or was edited");
+    }
+  }
+
+  YAML::Node root;
+  try {
+    root = YAML::Load(body);
+  } catch (const YAML::Exception& e) {
+    ctx.fail("YAML syntax error at line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
+  }
+  if (!root.IsMap()) ctx.fail("not a calibration file (top level is not a map)");
+  checkKeys(ctx, root, "top level", {"format", "version", "saved", "entries"}, {"format", "version", "entries"});
+  if (str(ctx, root["format"], "format") != kFormatName)
+    ctx.fail("format is '" + root["format"].Scalar() + "', expected '" + kFormatName + "'", root["format"]);
+  CalibrationData data;
+  data.version = static_cast<int>(num(ctx, root["version"], "version"));
+  if (data.version < 1 || data.version > kCalibrationFormatVersion) {
+    ctx.fail("unsupported version " + root["version"].Scalar() + " (this build reads 1.." +
+                 std::to_string(kCalibrationFormatVersion) + ")",
+             root["version"]);
+  }
+  data.saved = str(ctx, root["saved"], "saved");
+  const YAML::Node entries = root["entries"];
+  if (!entries.IsSequence()) ctx.fail("'entries' must be a list", entries);
+  for (size_t i = 0; i < entries.size(); ++i) {
+    const YAML::Node n = entries[i];
+    std::string what = "entry #" + std::to_string(i + 1);
+    checkKeys(ctx, n, what, {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"},
+              {"parent", "child", "translation", "rotation", "covariance", "provenance"});
+    CalibrationEntry e;
+    e.parent = str(ctx, n["parent"], what + ": parent");
+    e.child = str(ctx, n["child"], what + ": child");
+    what = "entry #" + std::to_string(i + 1) + " '" + e.parent + " -> " + e.child + "'";
+    const auto t = nums(ctx, n["translation"], what + ": translation", 3);
+    e.translation = Vec3(t[0], t[1], t[2]);
+    const auto q = nums(ctx, n["rotation"], what + ": rotation (x y z w)", 4);
+    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
+    if (std::abs(quat.norm() - 1.0) > kFileQuaternionTolerance) {
+      ctx.fail(what + ": rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
+    }
+    e.rotation = quat.normalized().toRotationMatrix();
+    const auto c = nums(ctx, n["covariance"], what + ": covariance", 36);
+    for (int r = 0; r < 6; ++r)
+      for (int k = 0; k < 6; ++k) e.covariance(r, k) = c[6 * r + k];
+    if (n["bounds"].IsDefined() && !n["bounds"].IsNull()) {
+      const auto b = nums(ctx, n["bounds"], what + ": bounds", 6);
+      e.bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
+    }
+    const YAML::Node p = n["provenance"];
+    checkKeys(ctx, p, what + ": provenance", {"date", "method", "samples", "residual", "note"},
+              {"date", "method", "samples", "residual"});
+    e.provenance.date = str(ctx, p["date"], what + ": provenance date");
+    e.provenance.method = str(ctx, p["method"], what + ": provenance method");
+    const double samples = num(ctx, p["samples"], what + ": provenance samples");
+    if (samples != std::floor(samples)) ctx.fail(what + ": provenance samples must be an integer", p["samples"]);
+    e.provenance.samples = static_cast<int64_t>(samples);
+    e.provenance.residual = num(ctx, p["residual"], what + ": provenance residual");
+    e.provenance.note = str(ctx, p["note"], what + ": provenance note");
+    validateEntry(e, what, ctx, n);
+    if (data.find(e.child)) ctx.fail(what + ": duplicate child frame '" + e.child + "'", n);
+    data.entries.push_back(std::move(e));
+  }
+  return data;
+}
+
+CalibrationData loadCalibrationFile(const std::string& path) {
+  const std::string name = "calibration file '" + path + "'";
+  if (!fileExists(path)) throw ConfigError(name + ": file does not exist");
+  std::string text;
+  if (!readFile(path, text)) throw ConfigError(name + ": cannot read: " + errnoText());
+  return parseCalibration(text, name);
+}
+
+CalibrationSaveResult saveCalibrationFile(const std::string& path, const CalibrationData& data_in) {
+  std::lock_guard<std::mutex> lock(g_save_mutex);
+  const std::string name = "calibration file '" + path + "'";
+  if (path.empty()) throw ConfigError("calibration file: empty path");
+  CalibrationSaveResult result;
+  CalibrationData data = data_in;
+  data.version = kCalibrationFormatVersion;
+  data.saved = isoTimestampUtc();
+  result.saved = data.saved;
+  std::string text;
+  try {
+    text = serializeCalibration(data);
+  } catch (const ConfigError& e) {
+    throw ConfigError(name + ": refusing to save invalid data: " + e.what());
+  }
+  parseCalibration(text, name + " (new content)");  // the writer and the reader agree
+
+  const std::string dir = dirName(path);
+  mkdirs(dir, path);
+  const std::string tmp = writeTemp(path, text, path);
+  std::string readback;
+  if (!readFile(tmp, readback) || readback != text) {
+    ::unlink(tmp.c_str());
+    throw ConfigError(name + ": temp file '" + tmp + "' does not read back as written");
+  }
+
+  // Rotate the backup: only a previous file that loads and validates becomes the backup.
+  std::string previous;
+  if (fileExists(path)) {
+    bool good = false;
+    if (readFile(path, previous)) {
+      try {
+        parseCalibration(previous, name);
+        good = true;
+      } catch (const ConfigError&) {
+        good = false;
+      }
+    }
+    if (good) {
+      const std::string bak = calibrationBackupPath(path);
+      std::string bak_tmp;
+      try {
+        bak_tmp = writeTemp(bak, previous, path);
+        renameOver(bak_tmp, bak, path);
+      } catch (const ConfigError&) {
+        ::unlink(tmp.c_str());
+        throw;
+      }
+      result.backup_updated = true;
+    } else {
+      result.previous_corrupt = true;
+      result.corrupt_path = calibrationCorruptPath(path);
+      if (::rename(path.c_str(), result.corrupt_path.c_str()) != 0) result.corrupt_path.clear();
+    }
+  }
+  renameOver(tmp, path, path);
+  fsyncDir(dir, path);
+  return result;
+}
+
+CalibrationLoadResult loadCalibrationWithFallback(const std::string& path) {
+  CalibrationLoadResult r;
+  const std::string bak = calibrationBackupPath(path);
+  const bool have_main = fileExists(path);
+  const bool have_bak = fileExists(bak);
+  if (!have_main && !have_bak) return r;
+  if (have_main) {
+    try {
+      r.data = loadCalibrationFile(path);
+      r.source = CalibrationSource::Main;
+      r.path_used = path;
+      return r;
+    } catch (const ConfigError& e) {
+      r.main_error = e.what();
+    }
+  } else {
+    r.main_error = "calibration file '" + path + "': file does not exist";
+  }
+  if (!have_bak) throw ConfigError(r.main_error + "; no backup '" + bak + "'");
+  try {
+    r.data = loadCalibrationFile(bak);
+  } catch (const ConfigError& e) {
+    throw ConfigError(r.main_error + "; backup refused too: " + e.what());
+  }
+  r.source = CalibrationSource::Backup;
+  r.path_used = bak;
+  return r;
+}
+
+StaticEdgeConfig toStaticEdge(const CalibrationEntry& entry) {
+  StaticEdgeConfig e;
+  e.parent = entry.parent;
+  e.child = entry.child;
+  e.rotation = entry.rotation;
+  e.translation = entry.translation;
+  e.covariance = entry.covariance;
+  e.bounds = entry.bounds;
+  e.placeholder = false;
+  return e;
+}
+
+CalibrationEntry toCalibrationEntry(const StaticEdgeConfig& edge, const CalibrationProvenance& provenance) {
+  CalibrationEntry e;
+  e.parent = edge.parent;
+  e.child = edge.child;
+  e.rotation = edge.rotation;
+  e.translation = edge.translation;
+  e.covariance = edge.covariance;
+  e.bounds = edge.bounds;
+  e.provenance = provenance;
+  return e;
+}
+
+std::vector<std::string> applyCalibration(SceneConfig& scene, const CalibrationData& data, const std::string& name) {
+  std::vector<std::string> log;
+  SceneConfig updated = scene;
+  for (const auto& entry : data.entries) {
+    const std::string what = name + ": " + entryName(entry);
+    if (updated.findTrackedBody(entry.child)) {
+      throw ConfigError(what + ": frame '" + entry.child + "' is a tracked body (the tracker owns its edge)");
+    }
+    StaticEdgeConfig* existing = updated.findStaticEdge(entry.child);
+    std::ostringstream line;
+    line << entry.child << " <- " << entry.parent << ": ";
+    if (existing) {
+      line << "replaces the scene edge from '" << existing->parent << "'" << (existing->placeholder ? " (placeholder)" : "");
+      *existing = toStaticEdge(entry);
+    } else {
+      line << "new static frame";
+      updated.static_edges.push_back(toStaticEdge(entry));
+    }
+    line << " (" << entry.provenance.method << ", " << entry.provenance.date << ", " << entry.provenance.samples
+         << " samples, residual " << entry.provenance.residual << " m)";
+    log.push_back(line.str());
+  }
+  try {
+    validateSceneConfig(updated);
+  } catch (const ConfigError& e) {
+    throw ConfigError(name + ": does not fit the scene: " + e.what());
+  }
+  scene = std::move(updated);
+  return log;
+}
+
+}  // namespace surgnav
