@@ -28,6 +28,23 @@ Mat6 messageFromInternalJacobian(const Mat3& R) {
 }
 
 namespace {
+// Ad(R, t) * X without forming Ad: [R X_top; skew(t) R X_top + R X_bottom] (about half the flops of 6x6).
+template <int Cols>
+Eigen::Matrix<double, 6, Cols> adjointTimes(const Mat3& R, const Vec3& t, const Eigen::Matrix<double, 6, Cols>& X) {
+  Eigen::Matrix<double, 6, Cols> Y;
+  Y.template topRows<3>().noalias() = R * X.template topRows<3>();
+  Y.template bottomRows<3>().noalias() = R * X.template bottomRows<3>();
+  for (int c = 0; c < Cols; ++c) Y.template block<3, 1>(3, c) += t.cross(Y.template block<3, 1>(0, c));
+  return Y;
+}
+
+// Ad Sigma Ad^T for a symmetric Sigma, as two structured products.
+Mat6 adjointSandwich(const Mat3& R, const Vec3& t, const Mat6& Sigma) {
+  const Mat6 AS = adjointTimes<6>(R, t, Sigma);
+  const Mat6 ASAt = adjointTimes<6>(R, t, Mat6(AS.transpose()));
+  return 0.5 * (ASAt + ASAt.transpose());
+}
+
 // eta = P^-1 m, P^-1 = [0 R^T; R^T 0].
 Mat6 internalFromMessageJacobian(const Mat3& R) { return messageFromInternalJacobian(R.transpose()); }
 }  // namespace
@@ -91,6 +108,15 @@ UncertainTransform UncertainTransform::fromMessage(const Mat3& R, const Vec3& t,
       s << "transform worst-case bounds must be >= 0: [" << bounds->transpose() << "]";
       throw InvalidInputError(s.str());
     }
+  }
+  return fromMessageUnchecked(R, t, cov_message, bounds, bound_sigmas);
+}
+
+UncertainTransform UncertainTransform::fromMessageUnchecked(const Mat3& R, const Vec3& t, const Mat6& cov_message,
+                                                            const std::optional<Vec6>& bounds,
+                                                            double bound_sigmas) {
+  Vec6 b;
+  if (bounds) {
     b = *bounds;
   } else {
     b = bound_sigmas * cov_message.diagonal().cwiseMax(0.0).cwiseSqrt();
@@ -122,22 +148,21 @@ Mat6 UncertainTransform::messageCovariance() const { return toMessageCovariance(
 UncertainTransform UncertainTransform::operator*(const UncertainTransform& T_b_c) const {
   // eta_ac = Ad(T_bc^-1) eta_ab + eta_bc
   const Mat3 R_cb = T_b_c.R_.transpose();
-  const Mat6 A = adjoint(R_cb, -R_cb * T_b_c.t_);
+  const Vec3 t_cb = -R_cb * T_b_c.t_;
   std::vector<ErrorSource> sources;
   sources.reserve(sources_.size() + T_b_c.sources_.size());
-  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{A * s.J, s.bound});
+  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{adjointTimes<6>(R_cb, t_cb, s.J), s.bound});
   sources.insert(sources.end(), T_b_c.sources_.begin(), T_b_c.sources_.end());
-  return UncertainTransform(R_ * T_b_c.R_, R_ * T_b_c.t_ + t_, A * cov_ * A.transpose() + T_b_c.cov_,
+  return UncertainTransform(R_ * T_b_c.R_, R_ * T_b_c.t_ + t_, adjointSandwich(R_cb, t_cb, cov_) + T_b_c.cov_,
                             std::move(sources));
 }
 
 UncertainTransform UncertainTransform::inverse() const {
   // eta_ba = -Ad(T_ab) eta_ab
-  const Mat6 A = adjoint(R_, t_);
   std::vector<ErrorSource> sources;
   sources.reserve(sources_.size());
-  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{-A * s.J, s.bound});
-  return UncertainTransform(R_.transpose(), -R_.transpose() * t_, A * cov_ * A.transpose(), std::move(sources));
+  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{-adjointTimes<6>(R_, t_, s.J), s.bound});
+  return UncertainTransform(R_.transpose(), -R_.transpose() * t_, adjointSandwich(R_, t_, cov_), std::move(sources));
 }
 
 UncertainTransform between(const UncertainTransform& T_w_a, const UncertainTransform& T_w_b) {

@@ -57,6 +57,13 @@ class UncertainTransform {
                                         const std::optional<Vec6>& bounds = std::nullopt,
                                         double bound_sigmas = kDefaultBoundSigmas);
 
+  /// As fromMessage without validating R, t, the covariance or the bounds: for inputs the caller has already
+  /// checked (the frame graph builds interpolated tracker samples from validated ones on its hot path).
+  /// Passing invalid data here is a programming error; use fromMessage for anything from outside.
+  static UncertainTransform fromMessageUnchecked(const Mat3& R, const Vec3& t, const Mat6& cov_message,
+                                                 const std::optional<Vec6>& bounds = std::nullopt,
+                                                 double bound_sigmas = kDefaultBoundSigmas);
+
   /// As fromMessage, with the covariance of the INTERNAL right perturbation eta = [alpha; eps] (child frame).
   static UncertainTransform fromInternal(const Mat3& R, const Vec3& t, const Mat6& cov_internal,
                                          const std::optional<Vec6>& bounds_message = std::nullopt,

@@ -1,0 +1,594 @@
+// Frame graph: course-notes chains, uncertainty along chains (core composition and Monte Carlo),
+// interpolation against analytic motion, latest common time, every status path, tree rules, time jumps.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/frame_graph.h"
+#include "surgnav/core/rotation.h"
+
+namespace surgnav {
+namespace {
+
+Mat3 randomRotation(std::mt19937& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  return expSO3(Vec3(n(rng), n(rng), n(rng)));
+}
+
+Vec3 randomVec(std::mt19937& rng, double scale) {
+  std::uniform_real_distribution<double> u(-scale, scale);
+  return Vec3(u(rng), u(rng), u(rng));
+}
+
+/// A random SPD covariance in the message convention with translation sigmas ~ st (m), rotation ~ sr (rad).
+Mat6 randomCovariance(std::mt19937& rng, double st, double sr) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Mat6 A;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) A(r, c) = n(rng) * (r < 3 ? st : sr) * 0.5;
+  Mat6 S = A * A.transpose();
+  for (int k = 0; k < 3; ++k) S(k, k) += st * st * 0.25;
+  for (int k = 3; k < 6; ++k) S(k, k) += sr * sr * 0.25;
+  return S;
+}
+
+Eigen::Isometry3d iso(const Mat3& R, const Vec3& t) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = R;
+  T.translation() = t;
+  return T;
+}
+
+void expectTransformNear(const UncertainTransform& T, const Eigen::Isometry3d& expected, double tol) {
+  EXPECT_LE((T.rotation() - expected.linear()).cwiseAbs().maxCoeff(), tol);
+  EXPECT_LE((T.translation() - expected.translation()).cwiseAbs().maxCoeff(), tol);
+}
+
+double relFrobenius(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B) { return (A - B).norm() / B.norm(); }
+
+std::vector<std::string> names(const FrameGraph& g, const LookupResult& r) { return g.pathNames(r); }
+
+// ---------------------------------------------------------------------------------------------------------
+// Course notes: tool in patient coordinates F_GH = F_BG^-1 F_BE F_EH (B tracker, G patient reference,
+// E tool markers, H tool tip).
+TEST(FrameGraph, CourseNotesToolInPatient) {
+  std::mt19937 rng(11);
+  const Eigen::Isometry3d F_BG = iso(randomRotation(rng), randomVec(rng, 1.0));
+  const Eigen::Isometry3d F_BE = iso(randomRotation(rng), randomVec(rng, 1.0));
+  const Eigen::Isometry3d F_EH = iso(Mat3::Identity(), Vec3(0.01, -0.02, 0.15));
+  FrameGraph g;
+  g.setTracked("B", "G");
+  g.setTracked("B", "E");
+  g.addStatic("E", "H", F_EH.linear(), F_EH.translation());
+  g.addTrackedSample("G", 1.0, Mat3(F_BG.linear()), Vec3(F_BG.translation()));
+  g.addTrackedSample("E", 1.0, Mat3(F_BE.linear()), Vec3(F_BE.translation()));
+
+  const Vec3 q_H(0.001, 0.002, -0.003);
+  const LookupResult r = g.lookup("G", "H", 0.0, q_H);
+  ASSERT_TRUE(r.ok()) << r.message;
+  const Eigen::Isometry3d F_GH = F_BG.inverse() * F_BE * F_EH;
+  expectTransformNear(r.T_target_source, F_GH, 1e-12);
+  EXPECT_LT((r.point.point.position - F_GH * q_H).norm(), 1e-12);
+  EXPECT_EQ(names(g, r), (std::vector<std::string>{"H", "E", "B", "G"}));
+  EXPECT_DOUBLE_EQ(r.stamp, 1.0);
+}
+
+// Course notes: an ultrasound target in CT coordinates F_CA = (F_BG F_GC)^-1 F_BD F_DU F_UA
+// (D probe markers tracked, U image (probe calibration), A target in the image, C CT registered to G).
+TEST(FrameGraph, CourseNotesUltrasoundTargetInCt) {
+  std::mt19937 rng(12);
+  const Eigen::Isometry3d F_BG = iso(randomRotation(rng), randomVec(rng, 1.0));
+  const Eigen::Isometry3d F_GC = iso(randomRotation(rng), randomVec(rng, 0.3));
+  const Eigen::Isometry3d F_BD = iso(randomRotation(rng), randomVec(rng, 1.0));
+  const Eigen::Isometry3d F_DU = iso(randomRotation(rng), randomVec(rng, 0.1));
+  const Eigen::Isometry3d F_UA = iso(Mat3::Identity(), Vec3(0.02, 0.03, 0.0));
+  FrameGraph g;
+  g.setTracked("B", "G");
+  g.setTracked("B", "D");
+  g.addStatic("G", "C", F_GC.linear(), F_GC.translation());
+  g.addStatic("D", "U", F_DU.linear(), F_DU.translation());
+  g.addStatic("U", "A", F_UA.linear(), F_UA.translation());
+  g.addTrackedSample("G", 2.0, Mat3(F_BG.linear()), Vec3(F_BG.translation()));
+  g.addTrackedSample("D", 2.0, Mat3(F_BD.linear()), Vec3(F_BD.translation()));
+
+  const LookupResult r = g.lookup("C", "A");
+  ASSERT_TRUE(r.ok()) << r.message;
+  const Eigen::Isometry3d F_CA = (F_BG * F_GC).inverse() * F_BD * F_DU * F_UA;
+  expectTransformNear(r.T_target_source, F_CA, 1e-12);
+  EXPECT_EQ(names(g, r), (std::vector<std::string>{"A", "U", "D", "B", "G", "C"}));
+  // The reverse query is the inverse.
+  const LookupResult back = g.lookup("A", "C");
+  expectTransformNear(back.T_target_source, F_CA.inverse(), 1e-12);
+  // Identity query.
+  const LookupResult self = g.lookup("C", "C");
+  ASSERT_TRUE(self.ok());
+  expectTransformNear(self.T_target_source, Eigen::Isometry3d::Identity(), 0.0);
+  EXPECT_EQ(names(g, self), (std::vector<std::string>{"C"}));
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// The ultrasound chain with uncertain edges, for the uncertainty tests.
+struct UncertainScene {
+  Mat3 R[5];
+  Vec3 t[5];
+  Mat6 cov[5];  // message convention; edges: B->G (tracked), G->C, B->D (tracked), D->U, U->A
+  const char* parent[5] = {"B", "G", "B", "D", "U"};
+  const char* child[5] = {"G", "C", "D", "U", "A"};
+  FrameGraph g;
+
+  explicit UncertainScene(unsigned seed) {
+    std::mt19937 rng(seed);
+    for (int k = 0; k < 5; ++k) {
+      R[k] = randomRotation(rng);
+      t[k] = randomVec(rng, k == 4 ? 0.05 : 0.5);
+      cov[k] = randomCovariance(rng, 1e-3, 2e-3);
+    }
+    for (int k : {0, 2}) {
+      g.setTracked(parent[k], child[k]);
+      g.addTrackedSample(child[k], 1.0, R[k], t[k], cov[k]);
+    }
+    for (int k : {1, 3, 4}) g.addStatic(parent[k], child[k], R[k], t[k], cov[k]);
+  }
+  UncertainTransform edge(int k) const { return UncertainTransform::fromMessage(R[k], t[k], cov[k]); }
+};
+
+TEST(FrameGraph, ChainCovarianceEqualsCoreComposition) {
+  UncertainScene s(21);
+  const Vec3 q_A(0.01, -0.02, 0.005);
+  const LookupResult r = s.g.lookup("C", "A", 0.0, q_A, 0.9);
+  ASSERT_TRUE(r.ok()) << r.message;
+  const UncertainTransform expected =
+      (s.edge(0) * s.edge(1)).inverse() * (s.edge(2) * s.edge(3) * s.edge(4));
+  EXPECT_LT(relFrobenius(r.T_target_source.covariance(), expected.covariance()), 1e-12);
+  EXPECT_LT(relFrobenius(r.T_target_source.messageCovariance(), expected.messageCovariance()), 1e-12);
+  const PointErrorReport expected_point = pointErrorReport(expected, q_A, 0.9);
+  EXPECT_LT(relFrobenius(r.point.point.covariance, expected_point.point.covariance), 1e-12);
+  EXPECT_NEAR(r.point.position.worst_case, expected_point.position.worst_case, 1e-15);
+  EXPECT_NEAR(r.point.position.bound, expected_point.position.bound, 1e-15);
+  EXPECT_NEAR(r.point.orientation.rms, expected_point.orientation.rms, 1e-15);
+  EXPECT_EQ(r.T_target_source.errorSources().size(), 5u);
+  EXPECT_GT(r.point.position.worst_case, r.point.position.bound);  // 3 sigma per component, summed
+}
+
+// The chain's first-order covariance against a Monte Carlo of the whole chain: perturb every edge in the
+// message convention (t* = t + dt, R* = Exp(dtheta) R in its parent frame), compose exactly.
+TEST(FrameGraph, ChainCovarianceAgreesWithMonteCarlo) {
+  UncertainScene s(22);
+  const Vec3 q_A(0.01, -0.02, 0.005);
+  const LookupResult r = s.g.lookup("C", "A", 0.0, q_A);
+  ASSERT_TRUE(r.ok()) << r.message;
+  const Mat6 cov_model = r.T_target_source.messageCovariance();
+  const Mat3 cov_point_model = r.point.point.covariance;
+  const Mat3 R_CA = r.T_target_source.rotation();
+  const Vec3 t_CA = r.T_target_source.translation();
+
+  Eigen::Matrix<double, 6, 6> L[5];
+  for (int k = 0; k < 5; ++k) L[k] = s.cov[k].llt().matrixL();
+  std::mt19937 rng(2024);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const int N = 100000;
+  Mat6 acc = Mat6::Zero();
+  Mat3 acc_point = Mat3::Zero();
+  Vec6 mean = Vec6::Zero();
+  Vec3 mean_point = Vec3::Zero();
+  std::vector<Vec6> ms(N);
+  std::vector<Vec3> ps(N);
+  for (int i = 0; i < N; ++i) {
+    Eigen::Isometry3d T[5];
+    for (int k = 0; k < 5; ++k) {
+      Vec6 z;
+      for (int c = 0; c < 6; ++c) z(c) = n(rng);
+      const Vec6 m = L[k] * z;
+      T[k] = iso(expSO3(m.tail<3>()) * s.R[k], s.t[k] + m.head<3>());
+    }
+    const Eigen::Isometry3d T_CA = (T[0] * T[1]).inverse() * T[2] * T[3] * T[4];
+    Vec6 m;
+    m.head<3>() = T_CA.translation() - t_CA;
+    m.tail<3>() = logSO3(T_CA.linear() * R_CA.transpose());
+    ms[i] = m;
+    ps[i] = T_CA * q_A;
+    mean += m;
+    mean_point += ps[i];
+  }
+  mean /= N;
+  mean_point /= N;
+  for (int i = 0; i < N; ++i) {
+    acc += (ms[i] - mean) * (ms[i] - mean).transpose();
+    acc_point += (ps[i] - mean_point) * (ps[i] - mean_point).transpose();
+  }
+  acc /= (N - 1);
+  acc_point /= (N - 1);
+  EXPECT_LT(relFrobenius(cov_model, acc), 0.03);
+  EXPECT_LT(relFrobenius(cov_point_model, acc_point), 0.03);
+  EXPECT_LT((mean_point - r.point.point.position).norm(), 1e-4);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Interpolation against constant angular and linear velocity: R(t) = Exp(w t) R0, p(t) = p0 + v t.
+// Slerp between two samples of such a motion is exact, and so is linear translation.
+TEST(FrameGraph, InterpolationMatchesConstantVelocityMotion) {
+  const Vec3 w(0.3, -0.5, 0.8);  // rad/s
+  const Vec3 v(0.05, 0.02, -0.1);  // m/s
+  std::mt19937 rng(31);
+  const Mat3 R0 = randomRotation(rng);
+  const Vec3 p0(0.1, 0.2, 1.5);
+  auto R_at = [&](double t) { return Mat3(expSO3(w * t) * R0); };
+  auto p_at = [&](double t) { return Vec3(p0 + v * t); };
+  const Mat6 cov0 = randomCovariance(rng, 1e-3, 1e-3), cov1 = randomCovariance(rng, 2e-3, 1e-3);
+
+  FrameGraph g;
+  g.setTracked("tracker", "body");
+  const double dt = 0.01;  // 100 Hz
+  for (int k = 0; k <= 100; ++k) {
+    g.addTrackedSample("body", 10.0 + k * dt, R_at(10.0 + k * dt), p_at(10.0 + k * dt), (k % 2) ? cov1 : cov0);
+  }
+  std::uniform_real_distribution<double> u(10.0, 11.0);
+  for (int i = 0; i < 200; ++i) {
+    const double t = u(rng);
+    const LookupResult r = g.lookup("tracker", "body", t);
+    ASSERT_TRUE(r.ok()) << r.message;
+    EXPECT_DOUBLE_EQ(r.stamp, t);
+    expectTransformNear(r.T_target_source, iso(R_at(t), p_at(t)), 1e-9);
+    // Covariance: linear in the message convention between the bracketing samples.
+    const double k0 = std::floor((t - 10.0) / dt + 1e-12);
+    const double s = (t - (10.0 + k0 * dt)) / dt;
+    const Mat6& c0 = (static_cast<int>(k0) % 2) ? cov1 : cov0;
+    const Mat6& c1 = (static_cast<int>(k0) % 2) ? cov0 : cov1;
+    const Mat6 expected = (1.0 - s) * c0 + s * c1;
+    EXPECT_LT(relFrobenius(r.T_target_source.messageCovariance(), expected), 1e-6) << "t " << t << " s " << s;
+  }
+  // Exact samples are returned exactly.
+  const LookupResult exact = g.lookup("tracker", "body", 10.5);
+  expectTransformNear(exact.T_target_source, iso(R_at(10.5), p_at(10.5)), 1e-12);
+  // Within the extrapolation tolerance (1 ms) past the newest: the newest sample.
+  const LookupResult edge = g.lookup("tracker", "body", 11.0005);
+  ASSERT_TRUE(edge.ok()) << edge.message;
+  expectTransformNear(edge.T_target_source, iso(R_at(11.0), p_at(11.0)), 1e-12);
+}
+
+TEST(FrameGraph, LatestCommonTime) {
+  FrameGraph g;
+  g.setTracked("tracker", "a");
+  g.setTracked("tracker", "b");
+  g.addStatic("a", "a_tip", Mat3::Identity(), Vec3(0, 0, 0.1));
+  for (int k = 0; k <= 10; ++k) g.addTrackedSample("a", 1.0 + 0.1 * k, expSO3(Vec3(0, 0, 0.1 * k)), Vec3(k, 0, 0));
+  for (int k = 0; k <= 7; ++k) g.addTrackedSample("b", 1.05 + 0.1 * k, Mat3::Identity(), Vec3(0, k, 0));
+  const LookupResult r = g.lookup("b", "a_tip");
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_DOUBLE_EQ(r.stamp, 1.75);  // b's newest; a is interpolated there
+  const LookupResult explicit_r = g.lookup("b", "a_tip", 1.75);
+  expectTransformNear(r.T_target_source, explicit_r.T_target_source.isometry(), 1e-15);
+  EXPECT_NEAR(r.T_target_source.translation().x(), 7.5, 1e-9);
+  // A static-only chain is time-independent.
+  const LookupResult st = g.lookup("a", "a_tip");
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st.stamp, 0.0);
+  // A single edge at time 0 is its newest sample.
+  EXPECT_DOUBLE_EQ(g.lookup("tracker", "a").stamp, 2.0);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Status paths, each through both APIs.
+class FrameGraphStatus : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    TrackedEdgeConfig cfg;
+    cfg.max_age = 0.2;
+    g.setTracked("tracker", "pointer", cfg);
+    g.setTracked("tracker", "patient_ref", cfg);
+    g.addStatic("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, 0.15));
+    g.addStatic("patient_ref", "ct", Mat3::Identity(), Vec3(0.1, 0, 0));
+    g.addFrame("island");
+    for (int k = 0; k <= 100; ++k) {
+      const double t = 100.0 + 0.01 * k;
+      g.addTrackedSample("pointer", t, Mat3::Identity(), Vec3(0.01 * k, 0, 0));
+      g.addTrackedSample("patient_ref", t, Mat3::Identity(), Vec3(0, 0.01 * k, 0));
+    }
+  }
+  template <class E>
+  void expectThrows(const std::string& target, const std::string& source, double time, const std::string& needle) {
+    try {
+      g.lookup(target, source, time);
+      ADD_FAILURE() << "no exception";
+    } catch (const E& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  }
+  FrameGraph g;
+};
+
+TEST_F(FrameGraphStatus, OkHasEmptyMessage) {
+  const LookupResult r = g.tryLookup("ct", "pointer_tip");
+  EXPECT_EQ(r.status, LookupStatus::Ok);
+  EXPECT_TRUE(r.message.empty());
+  EXPECT_DOUBLE_EQ(r.stamp, 101.0);
+}
+
+TEST_F(FrameGraphStatus, UnknownFrame) {
+  const LookupResult r = g.tryLookup("ct", "nope");
+  EXPECT_EQ(r.status, LookupStatus::UnknownFrame);
+  EXPECT_NE(r.message.find("'nope'"), std::string::npos);
+  expectThrows<UnknownFrameError>("nope", "ct", 0.0, "nope");
+}
+
+TEST_F(FrameGraphStatus, NotConnected) {
+  const LookupResult r = g.tryLookup("island", "pointer_tip");
+  EXPECT_EQ(r.status, LookupStatus::NotConnected);
+  EXPECT_NE(r.message.find("island"), std::string::npos);
+  expectThrows<NotConnectedError>("ct", "island", 0.0, "island");
+}
+
+TEST_F(FrameGraphStatus, StaleLatestAgainstGraphClock) {
+  g.setCurrentTime(101.1);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Ok);  // age 0.1 <= 0.2
+  g.setCurrentTime(101.5);
+  const LookupResult r = g.tryLookup("ct", "pointer_tip");
+  ASSERT_EQ(r.status, LookupStatus::Stale);
+  EXPECT_NEAR(r.age, 0.5, 1e-9);
+  EXPECT_DOUBLE_EQ(r.max_age, 0.2);
+  EXPECT_EQ(g.frameName(r.offending_parent), "tracker");
+  EXPECT_NE(r.message.find("STALE"), std::string::npos);
+  expectThrows<StaleDataError>("ct", "pointer_tip", 0.0, "max_age");
+  // Fresh data for both bodies makes it valid again.
+  g.addTrackedSample("pointer", 101.5, Mat3::Identity(), Vec3::Zero());
+  g.addTrackedSample("patient_ref", 101.5, Mat3::Identity(), Vec3::Zero());
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Ok);
+  // listFrames agrees.
+  for (const FrameInfo& f : g.listFrames()) {
+    if (f.name == "pointer") {
+      EXPECT_EQ(f.kind, EdgeKind::Tracked);
+      EXPECT_EQ(f.parent, "tracker");
+      EXPECT_TRUE(f.valid);
+    }
+  }
+}
+
+TEST_F(FrameGraphStatus, StaleOneBodyOnly) {
+  // Only the patient reference keeps reporting: the pointer edge goes stale and is named.
+  for (int k = 1; k <= 50; ++k) g.addTrackedSample("patient_ref", 101.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
+  const LookupResult r = g.tryLookup("ct", "pointer_tip");
+  ASSERT_EQ(r.status, LookupStatus::Stale);
+  EXPECT_EQ(g.frameName(r.offending_child), "pointer");
+  EXPECT_NEAR(r.age, 0.5, 1e-9);
+  bool seen = false;
+  for (const FrameInfo& f : g.listFrames()) {
+    if (f.name == "pointer") {
+      seen = true;
+      EXPECT_FALSE(f.valid);
+      EXPECT_NEAR(f.age, 0.5, 1e-9);
+    }
+  }
+  EXPECT_TRUE(seen);
+}
+
+TEST_F(FrameGraphStatus, StaleExplicitTimeFarAfterNewest) {
+  const LookupResult r = g.tryLookup("ct", "pointer_tip", 102.0);
+  ASSERT_EQ(r.status, LookupStatus::Stale);
+  EXPECT_NEAR(r.age, 1.0, 1e-9);
+}
+
+TEST_F(FrameGraphStatus, Extrapolation) {
+  LookupResult r = g.tryLookup("ct", "pointer_tip", 101.05);  // after newest, within max_age
+  ASSERT_EQ(r.status, LookupStatus::Extrapolation);
+  EXPECT_DOUBLE_EQ(r.requested_time, 101.05);
+  EXPECT_DOUBLE_EQ(r.available_begin, 100.0);
+  EXPECT_DOUBLE_EQ(r.available_end, 101.0);
+  r = g.tryLookup("ct", "pointer_tip", 99.0);  // before oldest
+  ASSERT_EQ(r.status, LookupStatus::Extrapolation);
+  EXPECT_NE(r.message.find("extrapolate"), std::string::npos);
+  expectThrows<ExtrapolationError>("ct", "pointer_tip", 99.5, "outside the buffered range");
+}
+
+TEST_F(FrameGraphStatus, Gap) {
+  TrackedEdgeConfig cfg;
+  cfg.max_interpolation_gap = 0.5;
+  cfg.max_age = 5.0;
+  g.setTracked("tracker", "probe", cfg);
+  g.addTrackedSample("probe", 100.0, Mat3::Identity(), Vec3::Zero());
+  g.addTrackedSample("probe", 101.0, Mat3::Identity(), Vec3::Zero());
+  const LookupResult r = g.tryLookup("tracker", "probe", 100.5);
+  ASSERT_EQ(r.status, LookupStatus::Gap);
+  EXPECT_DOUBLE_EQ(r.available_begin, 100.0);
+  EXPECT_DOUBLE_EQ(r.available_end, 101.0);
+  expectThrows<ExtrapolationError>("tracker", "probe", 100.5, "gap");
+}
+
+TEST_F(FrameGraphStatus, MissingAfterLostReportUntilFreshData) {
+  g.markMissing("pointer", 101.01);
+  LookupResult r = g.tryLookup("ct", "pointer_tip");
+  ASSERT_EQ(r.status, LookupStatus::Missing);
+  EXPECT_EQ(g.frameName(r.offending_child), "pointer");
+  expectThrows<MissingDataError>("ct", "pointer_tip", 0.0, "pointer");
+  // Earlier data is still usable.
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip", 100.5).status, LookupStatus::Ok);
+  // Interpolating into the lost interval is refused.
+  g.addTrackedSample("patient_ref", 101.02, Mat3::Identity(), Vec3::Zero());
+  g.addTrackedSample("pointer", 101.02, Mat3::Identity(), Vec3::Zero());
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip", 101.015).status, LookupStatus::Missing);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Ok);
+}
+
+TEST_F(FrameGraphStatus, NanPoseMarksMissingAndThrows) {
+  const Vec3 nan_t(std::nan(""), 0, 0);
+  try {
+    g.addTrackedSample("pointer", 101.01, Mat3::Identity(), nan_t);
+    ADD_FAILURE() << "no exception";
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("pointer"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("translation"), std::string::npos);
+  }
+  g.addTrackedSample("patient_ref", 101.01, Mat3::Identity(), Vec3::Zero());
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Missing);
+}
+
+TEST_F(FrameGraphStatus, NoSamplesIsMissing) {
+  g.setTracked("tracker", "us_probe");
+  const LookupResult r = g.tryLookup("ct", "us_probe");
+  ASSERT_EQ(r.status, LookupStatus::Missing);
+  EXPECT_NE(r.message.find("no sample"), std::string::npos);
+}
+
+TEST_F(FrameGraphStatus, InvalidArguments) {
+  EXPECT_EQ(g.tryLookup("", "ct").status, LookupStatus::InvalidArgument);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip", 0.0, Vec3(std::nan(""), 0, 0)).status, LookupStatus::InvalidArgument);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip", 0.0, Vec3::Zero(), 1.5).status, LookupStatus::InvalidArgument);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip", std::nan("")).status, LookupStatus::InvalidArgument);
+  EXPECT_THROW(g.lookup("ct", "pointer_tip", 0.0, Vec3::Zero(), -0.5), InvalidInputError);
+}
+
+TEST_F(FrameGraphStatus, BadTrackerInputIsTypedAndNamed) {
+  Mat3 bad = Mat3::Identity();
+  bad(0, 0) = 2.0;
+  EXPECT_THROW(g.addTrackedSample("pointer", 101.5, bad, Vec3::Zero()), InvalidInputError);
+  Mat6 not_psd = Mat6::Identity();
+  not_psd(0, 0) = -1.0;
+  try {
+    g.addTrackedSample("pointer", 101.5, Mat3::Identity(), Vec3::Zero(), not_psd);
+    ADD_FAILURE();
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("pointer"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("covariance"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(g.addTrackedSample("nope", 101.5, Mat3::Identity(), Vec3::Zero()), UnknownFrameError);
+  EXPECT_THROW(g.addTrackedSample("ct", 101.5, Mat3::Identity(), Vec3::Zero()), TreeStructureError);
+  EXPECT_THROW(g.addTrackedSample("pointer", 101.5, Quat(0.5, 0.5, 0.5, 0.6), Vec3::Zero()), InvalidInputError);
+  EXPECT_THROW(g.addStatic("a", "", Mat3::Identity(), Vec3::Zero()), InvalidInputError);
+  // The edge is unchanged by refused samples.
+  EXPECT_EQ(g.trackedSamples("pointer").size(), 101u);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+TEST(FrameGraph, TreeStructureRules) {
+  FrameGraph g;
+  g.addStatic("a", "b", Mat3::Identity(), Vec3::Zero());
+  g.addStatic("b", "c", Mat3::Identity(), Vec3::Zero());
+  auto expectTree = [&](auto&& f, const std::string& n1, const std::string& n2) {
+    try {
+      f();
+      ADD_FAILURE() << "no TreeStructureError";
+    } catch (const TreeStructureError& e) {
+      const std::string m = e.what();
+      EXPECT_NE(m.find("'" + n1 + "'"), std::string::npos) << m;
+      EXPECT_NE(m.find("'" + n2 + "'"), std::string::npos) << m;
+    }
+  };
+  expectTree([&] { g.addStatic("x", "c", Mat3::Identity(), Vec3::Zero()); }, "x", "c");  // second parent
+  expectTree([&] { g.addStatic("c", "a", Mat3::Identity(), Vec3::Zero()); }, "c", "a");  // loop
+  expectTree([&] { g.addStatic("c", "c", Mat3::Identity(), Vec3::Zero()); }, "c", "c");  // self
+  expectTree([&] { g.setTracked("tracker", "b"); }, "tracker", "b");                      // b is static
+  g.setTracked("tracker", "body");
+  expectTree([&] { g.replaceStatic("x", "body", Mat3::Identity(), Vec3::Zero()); }, "x", "body");
+  expectTree([&] { g.setTracked("tracker2", "body"); }, "tracker2", "body");
+  expectTree([&] { g.removeEdge("a", "c"); }, "a", "c");
+  expectTree([&] { g.replaceStatic("a", "zzz", Mat3::Identity(), Vec3::Zero()); }, "a", "zzz");
+
+  // Replacement (a re-registration) and removal.
+  g.replaceStatic("a", "b", Mat3::Identity(), Vec3(1, 2, 3), Mat6::Identity() * 1e-6, std::nullopt,
+                  StaticProvenance{5.0, "paired_point", 6, 1e-3});
+  const auto edges = g.staticEdges();
+  bool found = false;
+  for (const StaticEdgeInfo& e : edges) {
+    if (e.child == "b") {
+      found = true;
+      EXPECT_EQ(e.parent, "a");
+      EXPECT_EQ(e.provenance.method, "paired_point");
+      EXPECT_EQ(e.provenance.sample_count, 6);
+      EXPECT_LT((e.covariance - Mat6::Identity() * 1e-6).norm(), 1e-18);
+      EXPECT_LT((e.T_parent_child.translation() - Vec3(1, 2, 3)).norm(), 1e-15);
+    }
+  }
+  EXPECT_TRUE(found);
+  EXPECT_NEAR(g.lookup("a", "c").T_target_source.translation().z(), 3.0, 1e-15);
+  g.removeEdge("b", "c");
+  EXPECT_EQ(g.tryLookup("a", "c").status, LookupStatus::NotConnected);
+  EXPECT_EQ(g.edgeKind("c"), EdgeKind::None);
+  g.addStatic("a", "c", Mat3::Identity(), Vec3::Zero());  // c may get a new parent now
+  EXPECT_EQ(g.tryLookup("b", "c").status, LookupStatus::Ok);
+  // Re-parenting by replace must not close a loop.
+  g.addStatic("b", "d", Mat3::Identity(), Vec3::Zero());
+  expectTree([&] { g.replaceStatic("d", "b", Mat3::Identity(), Vec3::Zero()); }, "d", "b");
+  EXPECT_EQ(g.trackedEdges().size(), 1u);
+}
+
+TEST(FrameGraph, RepeatedStampReplacesNewestAndCounts) {
+  FrameGraph g;
+  g.setTracked("tracker", "body");
+  EXPECT_EQ(g.addTrackedSample("body", 1.0, Mat3::Identity(), Vec3(1, 0, 0)), InsertResult::Inserted);
+  EXPECT_EQ(g.addTrackedSample("body", 1.01, Mat3::Identity(), Vec3(2, 0, 0)), InsertResult::Inserted);
+  EXPECT_EQ(g.addTrackedSample("body", 1.01, Mat3::Identity(), Vec3(3, 0, 0)), InsertResult::RepeatedStampReplaced);
+  EXPECT_EQ(g.repeatedStamps(), 1u);
+  EXPECT_EQ(g.trackedSamples("body").size(), 2u);
+  EXPECT_DOUBLE_EQ(g.lookup("tracker", "body").T_target_source.translation().x(), 3.0);
+  // Slightly older than the newest (within the time-jump tolerance): dropped and counted.
+  EXPECT_EQ(g.addTrackedSample("body", 1.005, Mat3::Identity(), Vec3(9, 0, 0)), InsertResult::DroppedOutOfOrder);
+  EXPECT_EQ(g.trackedEdges().front().dropped_out_of_order, 1u);
+  EXPECT_EQ(g.trackedSamples("body").size(), 2u);
+}
+
+TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
+  FrameGraph g;
+  g.setTracked("tracker", "a");
+  g.setTracked("tracker", "b");
+  g.addStatic("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.1));
+  for (int k = 0; k < 100; ++k) {
+    g.addTrackedSample("a", 50.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
+    g.addTrackedSample("b", 50.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
+  }
+  EXPECT_EQ(g.timeJumps(), 0u);
+  // The bag restarts: a stamp 40 s earlier.
+  EXPECT_EQ(g.addTrackedSample("a", 10.0, Mat3::Identity(), Vec3(1, 0, 0)), InsertResult::TimeJumpCleared);
+  EXPECT_EQ(g.timeJumps(), 1u);
+  EXPECT_DOUBLE_EQ(g.now(), 10.0);
+  EXPECT_EQ(g.trackedSamples("a").size(), 1u);
+  EXPECT_EQ(g.trackedSamples("b").size(), 0u);
+  EXPECT_EQ(g.tryLookup("b", "tip").status, LookupStatus::Missing);
+  LookupResult r = g.tryLookup("tracker", "tip");
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_NEAR(r.T_target_source.translation().z(), 0.1, 1e-15);  // the static edge survived
+  EXPECT_EQ(g.staticEdges().size(), 1u);
+  // Normal operation continues; a second jump via the clock counts again.
+  EXPECT_EQ(g.addTrackedSample("b", 10.0, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);
+  EXPECT_EQ(g.setCurrentTime(10.5), InsertResult::Inserted);
+  EXPECT_EQ(g.setCurrentTime(2.0), InsertResult::TimeJumpCleared);
+  EXPECT_EQ(g.timeJumps(), 2u);
+  EXPECT_EQ(g.trackedSamples("a").size(), 0u);
+}
+
+// 60 s at 1 kHz: the buffer stays bounded by age (10 s) and by count.
+TEST(FrameGraph, BufferStaysBoundedAtOneKilohertz) {
+  FrameGraph g;
+  TrackedEdgeConfig by_age;
+  by_age.max_age = 1.0;
+  g.setTracked("tracker", "fast", by_age);
+  TrackedEdgeConfig by_count;
+  by_count.max_samples = 1000;
+  g.setTracked("tracker", "capped", by_count);
+  std::size_t max_fast = 0, max_capped = 0;
+  for (int k = 0; k < 60000; ++k) {
+    const double t = 1000.0 + k * 1e-3;
+    g.addTrackedSample("fast", t, Mat3::Identity(), Vec3(k, 0, 0));
+    g.addTrackedSample("capped", t, Mat3::Identity(), Vec3(k, 0, 0));
+    if (k % 1000 == 999) {
+      for (const TrackedEdgeInfo& e : g.trackedEdges()) {
+        if (e.child == "fast") max_fast = std::max(max_fast, e.sample_count);
+        if (e.child == "capped") max_capped = std::max(max_capped, e.sample_count);
+      }
+    }
+  }
+  EXPECT_LE(max_fast, 10001u);
+  EXPECT_GE(max_fast, 9990u);
+  EXPECT_EQ(max_capped, 1000u);
+  const std::vector<TrackedSample> s = g.trackedSamples("fast");
+  EXPECT_GE(s.front().stamp, s.back().stamp - 10.0 - 1e-9);
+  EXPECT_DOUBLE_EQ(s.back().stamp, 1000.0 + 59999 * 1e-3);
+  // Order kept across the ring's wrap-around and growth.
+  for (std::size_t k = 1; k < s.size(); ++k) ASSERT_GT(s[k].stamp, s[k - 1].stamp);
+  // Interpolation still works in the oldest part of the buffer, and beyond it is refused.
+  EXPECT_EQ(g.tryLookup("tracker", "fast", s.front().stamp + 0.0005).status, LookupStatus::Ok);
+  EXPECT_EQ(g.tryLookup("tracker", "fast", s.front().stamp - 0.01).status, LookupStatus::Extrapolation);
+}
+
+}  // namespace
+}  // namespace surgnav
