@@ -1,0 +1,403 @@
+// Calibration file: exact round trip, atomic save without leftovers, the backup rule, corrupt and truncated
+// files refused, fallback to the backup, applying stored edges to a scene.
+#include <dirent.h>
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "surgnav/core/calibration_file.h"
+#include "surgnav/core/errors.h"
+#include "surgnav/core/rotation.h"
+
+using namespace surgnav;
+
+namespace {
+
+class TempDir {
+ public:
+  TempDir() {
+    char templ[] = "/tmp/surgnav_calib_test_XXXXXX";
+    const char* d = ::mkdtemp(templ);
+    if (!d) throw std::runtime_error("mkdtemp failed");
+    path_ = d;
+  }
+  ~TempDir() {
+    for (const auto& f : files()) ::unlink((path_ + "/" + f).c_str());
+    ::rmdir((path_ + "/sub").c_str());
+    for (const auto& f : files()) ::unlink((path_ + "/" + f).c_str());
+    ::rmdir(path_.c_str());
+  }
+  const std::string& path() const { return path_; }
+  std::vector<std::string> files() const { return listDir(path_); }
+  static std::vector<std::string> listDir(const std::string& dir) {
+    std::vector<std::string> out;
+    if (DIR* d = ::opendir(dir.c_str())) {
+      while (dirent* e = ::readdir(d)) {
+        const std::string n = e->d_name;
+        if (n != "." && n != "..") out.push_back(n);
+      }
+      ::closedir(d);
+    }
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+
+ private:
+  std::string path_;
+};
+
+std::string readAll(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void writeAll(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+}
+
+/// A random-looking but deterministic SPD 6x6 covariance (message convention).
+Mat6 someCovariance(double scale) {
+  Mat6 A;
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) A(r, c) = std::sin(1.3 * r + 0.7 * c + scale) * 1e-3;
+  return A * A.transpose() + 1e-9 * Mat6::Identity();
+}
+
+CalibrationEntry entry(const std::string& parent, const std::string& child, double seed) {
+  CalibrationEntry e;
+  e.parent = parent;
+  e.child = child;
+  e.rotation = expSO3(Vec3(0.3 * seed, -0.2, 1.1 + seed));
+  e.translation = Vec3(0.0123456789012345 * seed, -0.1600000000000001, 1e-7 / 3.0);
+  e.covariance = someCovariance(seed);
+  e.provenance.date = "2024-05-01T12:00:00Z";
+  e.provenance.method = "pivot";
+  e.provenance.samples = 412;
+  e.provenance.residual = 3.1e-4 * seed;
+  e.provenance.note = "note: with \"quotes\" # and a hash";
+  return e;
+}
+
+CalibrationData sampleData(double seed = 1.0) {
+  CalibrationData d;
+  d.entries.push_back(entry("pointer", "pointer_tip", seed));
+  CalibrationEntry ct = entry("patient_ref", "ct", seed + 0.5);
+  ct.provenance.method = "paired_point";
+  ct.bounds = Vec6(0.001, 0.002, 0.003, 0.01, 0.02, 0.03);
+  d.entries.push_back(ct);
+  return d;
+}
+
+void expectEntriesEqual(const CalibrationData& a, const CalibrationData& b, double tol) {
+  ASSERT_EQ(a.entries.size(), b.entries.size());
+  for (size_t i = 0; i < a.entries.size(); ++i) {
+    const auto& x = a.entries[i];
+    const auto& y = b.entries[i];
+    EXPECT_EQ(x.parent, y.parent);
+    EXPECT_EQ(x.child, y.child);
+    EXPECT_LE((x.rotation - y.rotation).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE((x.translation - y.translation).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE((x.covariance - y.covariance).cwiseAbs().maxCoeff(), tol);
+    ASSERT_EQ(x.bounds.has_value(), y.bounds.has_value());
+    if (x.bounds) {
+      EXPECT_LE((*x.bounds - *y.bounds).cwiseAbs().maxCoeff(), tol);
+    }
+    EXPECT_EQ(x.provenance.date, y.provenance.date);
+    EXPECT_EQ(x.provenance.method, y.provenance.method);
+    EXPECT_EQ(x.provenance.samples, y.provenance.samples);
+    EXPECT_LE(std::abs(x.provenance.residual - y.provenance.residual), tol);
+    EXPECT_EQ(x.provenance.note, y.provenance.note);
+  }
+}
+
+void expectRefused(const std::string& text, std::initializer_list<std::string> parts) {
+  try {
+    parseCalibration(text, "calibration file 'x.yaml'");
+    FAIL() << "accepted:\n" << text;
+  } catch (const ConfigError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("calibration file 'x.yaml'"), std::string::npos) << msg;
+    for (const auto& p : parts) EXPECT_NE(msg.find(p), std::string::npos) << "'" << p << "' not in: " << msg;
+  }
+}
+
+/// Replaces the first occurrence of `from` and sets the checksum line to `none`, so that only the content
+/// check applies.
+std::string edited(std::string text, const std::string& from, const std::string& to) {
+  const auto p = text.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  if (p != std::string::npos) text.replace(p, from.size(), to);
+  const auto c = text.rfind("checksum:");
+  return text.substr(0, c) + "checksum: none\n";
+}
+
+}  // namespace
+
+TEST(CalibrationFile, Crc32KnownValue) { EXPECT_EQ(crc32("123456789"), 0xCBF43926u); }
+
+TEST(CalibrationFile, RoundTripIsExact) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  const CalibrationData data = sampleData();
+  const CalibrationSaveResult r = saveCalibrationFile(path, data);
+  EXPECT_FALSE(r.backup_updated);
+  EXPECT_FALSE(r.previous_corrupt);
+  const CalibrationData back = loadCalibrationFile(path);
+  expectEntriesEqual(data, back, 1e-12);
+  EXPECT_EQ(back.version, kCalibrationFormatVersion);
+  EXPECT_EQ(back.saved, r.saved);
+  EXPECT_EQ(back.saved.size(), 20u);  // YYYY-MM-DDTHH:MM:SSZ
+  // A second text round trip keeps the values (the rotation goes through a quaternion: last-bit noise only).
+  expectEntriesEqual(data, parseCalibration(serializeCalibration(back), "again"), 1e-15);
+}
+
+TEST(CalibrationFile, EmptyDataRoundTrips) {
+  TempDir dir;
+  const std::string path = dir.path() + "/c.yaml";
+  saveCalibrationFile(path, CalibrationData());
+  EXPECT_TRUE(loadCalibrationFile(path).entries.empty());
+}
+
+TEST(CalibrationFile, AtomicSaveLeavesNoTempFiles) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  for (int i = 0; i < 5; ++i) saveCalibrationFile(path, sampleData(1.0 + i));
+  EXPECT_EQ(dir.files(), (std::vector<std::string>{"calibration.yaml", "calibration.yaml.bak"}));
+}
+
+TEST(CalibrationFile, CreatesMissingDirectories) {
+  TempDir dir;
+  const std::string path = dir.path() + "/sub/calibration.yaml";
+  saveCalibrationFile(path, sampleData());
+  expectEntriesEqual(sampleData(), loadCalibrationFile(path), 1e-12);
+  ::unlink(path.c_str());
+}
+
+TEST(CalibrationFile, RepeatedSavesKeepThePreviousGoodFileAsBackup) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  const std::string bak = calibrationBackupPath(path);
+  saveCalibrationFile(path, sampleData(1.0));
+  EXPECT_EQ(::access(bak.c_str(), F_OK), -1);  // nothing to back up on the first save
+  for (int i = 2; i <= 5; ++i) {
+    const std::string before = readAll(path);
+    const CalibrationSaveResult r = saveCalibrationFile(path, sampleData(i));
+    EXPECT_TRUE(r.backup_updated);
+    EXPECT_EQ(readAll(bak), before) << "save " << i;  // exactly the previous file
+    expectEntriesEqual(sampleData(i), loadCalibrationFile(path), 1e-12);
+    expectEntriesEqual(sampleData(i - 1), loadCalibrationFile(bak), 1e-12);
+  }
+}
+
+TEST(CalibrationFile, CorruptMainIsRefusedAndTheBackupSurvivesAndLoads) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  const std::string bak = calibrationBackupPath(path);
+  saveCalibrationFile(path, sampleData(1.0));
+  saveCalibrationFile(path, sampleData(2.0));  // bak = data 1
+  const std::string good_bak = readAll(bak);
+
+  // Flip one digit in the main file.
+  std::string text = readAll(path);
+  const auto p = text.find("0.0");
+  ASSERT_NE(p, std::string::npos);
+  text[p + 2] = text[p + 2] == '9' ? '8' : '9';
+  writeAll(path, text);
+  try {
+    loadCalibrationFile(path);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("checksum mismatch"), std::string::npos) << e.what();
+  }
+
+  const CalibrationLoadResult fb = loadCalibrationWithFallback(path);
+  EXPECT_EQ(fb.source, CalibrationSource::Backup);
+  EXPECT_EQ(fb.path_used, bak);
+  EXPECT_NE(fb.main_error.find("checksum mismatch"), std::string::npos);
+  expectEntriesEqual(sampleData(1.0), fb.data, 1e-12);
+
+  // Saving over the corrupt main keeps the good backup and moves the corrupt file aside.
+  const CalibrationSaveResult r = saveCalibrationFile(path, sampleData(3.0));
+  EXPECT_FALSE(r.backup_updated);
+  EXPECT_TRUE(r.previous_corrupt);
+  EXPECT_EQ(r.corrupt_path, calibrationCorruptPath(path));
+  EXPECT_EQ(readAll(bak), good_bak);
+  EXPECT_EQ(readAll(calibrationCorruptPath(path)), text);
+  expectEntriesEqual(sampleData(3.0), loadCalibrationFile(path), 1e-12);
+  const CalibrationLoadResult ok = loadCalibrationWithFallback(path);
+  EXPECT_EQ(ok.source, CalibrationSource::Main);
+  EXPECT_TRUE(ok.main_error.empty());
+}
+
+TEST(CalibrationFile, TruncatedFileIsRefusedAtEveryLength) {
+  const std::string text = serializeCalibration(sampleData());
+  // Every proper prefix is refused (the checksum line is last and covers the rest).
+  for (size_t n = 0; n < text.size() - 1; n += 7) {
+    EXPECT_THROW(parseCalibration(text.substr(0, n), "calibration file 'x.yaml'"), ConfigError) << n;
+  }
+  expectRefused(text.substr(0, text.size() / 2), {"no checksum line", "truncated"});
+  // The full text and the text without its final newline are accepted.
+  EXPECT_NO_THROW(parseCalibration(text, "x"));
+  EXPECT_NO_THROW(parseCalibration(text.substr(0, text.size() - 1), "x"));
+}
+
+TEST(CalibrationFile, TruncatedMainFallsBackToBackup) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  saveCalibrationFile(path, sampleData(1.0));
+  saveCalibrationFile(path, sampleData(2.0));
+  const std::string text = readAll(path);
+  writeAll(path, text.substr(0, text.size() / 3));
+  const CalibrationLoadResult fb = loadCalibrationWithFallback(path);
+  EXPECT_EQ(fb.source, CalibrationSource::Backup);
+  EXPECT_NE(fb.main_error.find("truncated"), std::string::npos) << fb.main_error;
+  expectEntriesEqual(sampleData(1.0), fb.data, 1e-12);
+}
+
+TEST(CalibrationFile, FallbackReportsBothProblemsAndFirstStart) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  const CalibrationLoadResult none = loadCalibrationWithFallback(path);
+  EXPECT_EQ(none.source, CalibrationSource::None);
+  EXPECT_TRUE(none.data.entries.empty());
+
+  writeAll(path, "garbage");
+  try {
+    loadCalibrationWithFallback(path);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("no backup"), std::string::npos) << e.what();
+  }
+  writeAll(calibrationBackupPath(path), "more garbage");
+  try {
+    loadCalibrationWithFallback(path);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("backup refused too"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(calibrationBackupPath(path)), std::string::npos) << e.what();
+  }
+  // Main missing, good backup: the backup is used and that is reported.
+  ::unlink(path.c_str());
+  writeAll(calibrationBackupPath(path), serializeCalibration(sampleData()));
+  const CalibrationLoadResult fb = loadCalibrationWithFallback(path);
+  EXPECT_EQ(fb.source, CalibrationSource::Backup);
+  EXPECT_NE(fb.main_error.find("does not exist"), std::string::npos);
+}
+
+TEST(CalibrationFile, InvalidEntriesAreRefusedNamingTheEntry) {
+  const std::string text = serializeCalibration(sampleData());
+  // Non-unit quaternion.
+  {
+    CalibrationData d;
+    d.entries.push_back(entry("a", "b", 1.0));
+    d.entries[0].rotation = Mat3::Identity();
+    const std::string t = serializeCalibration(d);
+    expectRefused(edited(t, "rotation: [0, 0, 0, 1]", "rotation: [0, 0, 0, 1.01]"),
+                  {"entry #1 'a -> b'", "not unit", "(line"});
+  }
+  // Not PSD covariance.
+  {
+    CalibrationData d;
+    d.entries.push_back(entry("a", "b", 1.0));
+    d.entries[0].covariance = Mat6::Identity();
+    const std::string t = serializeCalibration(d);
+    expectRefused(edited(t, "covariance: [1, 0", "covariance: [-1, 0"),
+                  {"entry #1 'a -> b'", "positive semi-definite"});
+  }
+  // NaN.
+  expectRefused(edited(text, "translation: [", "translation: [.nan, "), {"entry #1", "translation"});
+  // Missing key, unknown key, duplicate child, wrong format/version.
+  expectRefused(edited(text, "    child: \"pointer_tip\"\n", ""), {"entry #1", "missing key 'child'"});
+  expectRefused(edited(text, "    child: \"pointer_tip\"\n", "    child: \"pointer_tip\"\n    valid: true\n"),
+                {"entry #1", "unknown key 'valid'"});
+  expectRefused(edited(text, "child: \"ct\"", "child: \"pointer_tip\""), {"entry #2", "duplicate child"});
+  expectRefused(edited(text, "version: 1", "version: 99"), {"unsupported version 99"});
+  expectRefused(edited(text, "format: surgnav_calibration", "format: other"), {"format is 'other'"});
+  expectRefused(edited(text, "samples: 412", "samples: -3"), {"entry #1", "samples"});
+  // A hand-edited file with checksum none and valid content is accepted.
+  EXPECT_NO_THROW(parseCalibration(edited(text, "residual: ", "residual: "), "x"));
+  // Malformed checksum, content after it.
+  expectRefused(text.substr(0, text.rfind("checksum:")) + "checksum: \"md5:zz\"\n", {"malformed checksum"});
+  expectRefused(text + "extra: 1\n", {"content after the checksum line"});
+}
+
+TEST(CalibrationFile, RefusesToSaveInvalidData) {
+  TempDir dir;
+  const std::string path = dir.path() + "/c.yaml";
+  CalibrationData d = sampleData();
+  d.entries[1].covariance(0, 0) = -1.0;
+  EXPECT_THROW(saveCalibrationFile(path, d), ConfigError);
+  EXPECT_TRUE(dir.files().empty());
+  d = sampleData();
+  d.entries.push_back(d.entries[0]);
+  EXPECT_THROW(saveCalibrationFile(path, d), ConfigError);
+  EXPECT_TRUE(dir.files().empty());
+}
+
+TEST(CalibrationFile, UpsertAndRemove) {
+  CalibrationData d = sampleData();
+  CalibrationEntry e = entry("pointer", "pointer_tip", 7.0);
+  d.upsert(e);
+  ASSERT_EQ(d.entries.size(), 2u);
+  EXPECT_DOUBLE_EQ(d.find("pointer_tip")->provenance.residual, e.provenance.residual);
+  d.upsert(entry("us_probe", "us_image", 2.0));
+  EXPECT_EQ(d.entries.size(), 3u);
+  EXPECT_TRUE(d.remove("ct"));
+  EXPECT_FALSE(d.remove("ct"));
+  EXPECT_EQ(d.find("ct"), nullptr);
+}
+
+TEST(CalibrationFile, ApplyToTheDefaultScene) {
+  SceneConfig scene = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/default_scene.yaml");
+  ASSERT_TRUE(scene.findStaticEdge("ct")->placeholder);
+  CalibrationData d = sampleData();
+  d.upsert(entry("ct", "planned_target", 3.0));  // a new static frame under ct
+  const auto log = applyCalibration(scene, d);
+  EXPECT_EQ(log.size(), 3u);
+  const StaticEdgeConfig* ct = scene.findStaticEdge("ct");
+  ASSERT_NE(ct, nullptr);
+  EXPECT_FALSE(ct->placeholder);
+  EXPECT_LE((ct->translation - d.find("ct")->translation).cwiseAbs().maxCoeff(), 0.0);
+  ASSERT_NE(scene.findFrame("planned_target"), nullptr);
+  EXPECT_EQ(scene.findFrame("planned_target")->parent, "ct");
+
+  // A stored edge for a tracked frame, or one that does not fit the tree, is refused; the scene is unchanged.
+  const SceneConfig before = scene;
+  CalibrationData bad;
+  bad.entries.push_back(entry("tracker", "pointer", 1.0));
+  try {
+    applyCalibration(scene, bad);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("'pointer' is a tracked body"), std::string::npos) << e.what();
+  }
+  bad.entries = {entry("unknown_frame", "ct", 1.0)};
+  try {
+    applyCalibration(scene, bad);
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown parent 'unknown_frame'"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(scene.findStaticEdge("ct")->parent, "patient_ref");
+  EXPECT_EQ(scene.frames.size(), before.frames.size());
+}
+
+TEST(CalibrationFile, StaticEdgeConversionRoundTrip) {
+  const CalibrationEntry e = sampleData().entries[1];
+  const CalibrationEntry back = toCalibrationEntry(toStaticEdge(e), e.provenance);
+  CalibrationData a, b;
+  a.entries = {e};
+  b.entries = {back};
+  expectEntriesEqual(a, b, 0.0);
+}
