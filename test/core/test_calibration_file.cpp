@@ -401,3 +401,20 @@ TEST(CalibrationFile, StaticEdgeConversionRoundTrip) {
   b.entries = {back};
   expectEntriesEqual(a, b, 0.0);
 }
+
+TEST(CalibrationFile, LeftoverTempFileOfACrashedSaveIsHarmless) {
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  saveCalibrationFile(path, sampleData(1.0));
+  // A save killed after writing half of its temp file leaves it behind; the target is untouched.
+  const std::string text = serializeCalibration(sampleData(2.0));
+  const std::string leftover = dir.path() + "/.calibration.yaml.tmp.crash1";
+  writeAll(leftover, text.substr(0, text.size() / 2));
+  const CalibrationLoadResult r = loadCalibrationWithFallback(path);
+  EXPECT_EQ(r.source, CalibrationSource::Main);
+  expectEntriesEqual(sampleData(1.0), r.data, 1e-12);
+  saveCalibrationFile(path, sampleData(3.0));
+  expectEntriesEqual(sampleData(3.0), loadCalibrationFile(path), 1e-12);
+  expectEntriesEqual(sampleData(1.0), loadCalibrationFile(calibrationBackupPath(path)), 1e-12);
+  ::unlink(leftover.c_str());
+}
