@@ -14,7 +14,25 @@ double chi2cdf3(double x) {
   return std::erf(std::sqrt(0.5 * x)) - std::sqrt(2.0 * x / M_PI) * std::exp(-0.5 * x);
 }
 
+namespace {
+double chi2inv3Uncached(double confidence);
+}  // namespace
+
 double chi2inv3(double confidence) {
+  // Queries ask for the same confidence again and again (watches at tracker rate): remember the last one
+  // per thread, so the Newton iteration runs once per confidence, not once per query.
+  static const double kQuantileAtDefault = chi2inv3Uncached(kDefaultConfidence);
+  if (confidence == kDefaultConfidence) return kQuantileAtDefault;
+  thread_local double last_confidence = -1.0, last_quantile = 0.0;
+  if (confidence != last_confidence) {
+    last_quantile = chi2inv3Uncached(confidence);
+    last_confidence = confidence;
+  }
+  return last_quantile;
+}
+
+namespace {
+double chi2inv3Uncached(double confidence) {
   if (!(confidence > 0.0 && confidence < 1.0)) {
     std::ostringstream s;
     s << "confidence must be in (0, 1), got " << confidence;
@@ -35,6 +53,7 @@ double chi2inv3(double confidence) {
   }
   return x;
 }
+}  // namespace
 
 double rmsError(const Mat3& Sigma) { return std::sqrt(std::max(Sigma.trace(), 0.0)); }
 

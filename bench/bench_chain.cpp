@@ -1,0 +1,88 @@
+// The navigation chain "pointer tip in CT", ct <- patient_ref <- tracker -> pointer -> pointer_tip (two
+// inverses), composed with covariance, worst-case sources and the bounds at the tip, against
+// tf2::BufferCore::lookupTransform on the same tree in the same run (tf2 computes no covariance).
+// Reported by scripts/run_bench.sh as "ratio chain_with_covariance_vs_tf2 <ours / tf2>".
+#include <benchmark/benchmark.h>
+
+#include <geometry_msgs/TransformStamped.h>
+#include <tf2/buffer_core.h>
+
+#include "surgnav/core/error_bounds.h"
+#include "surgnav/core/rotation.h"
+#include "surgnav/core/uncertain_transform.h"
+
+using namespace surgnav;
+
+namespace {
+
+struct Pose {
+  Mat3 R;
+  Vec3 t;
+};
+
+// The scene (m, rad): a reference body and a pointer about 1.5 m from the camera, a CT registration and a
+// 0.15 m tip offset.
+const Pose kTrackerPatientRef{matrixFromRpy(0.1, -0.2, 0.3), Vec3(0.05, -0.02, -1.50)};
+const Pose kTrackerPointer{matrixFromRpy(-0.4, 0.2, 1.0), Vec3(0.12, 0.04, -1.45)};
+const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
+const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
+
+Mat6 trackerCovariance() {
+  Vec6 s;
+  s << 2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 5e-4;  // m, rad
+  return s.cwiseAbs2().asDiagonal();
+}
+
+geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
+                                      double stamp) {
+  geometry_msgs::TransformStamped m;
+  m.header.frame_id = parent;
+  m.child_frame_id = child;
+  m.header.stamp = ros::Time(stamp);
+  m.transform.translation.x = p.t.x();
+  m.transform.translation.y = p.t.y();
+  m.transform.translation.z = p.t.z();
+  const Quat q(p.R);
+  m.transform.rotation.x = q.x();
+  m.transform.rotation.y = q.y();
+  m.transform.rotation.z = q.z();
+  m.transform.rotation.w = q.w();
+  return m;
+}
+
+void ours(benchmark::State& state) {
+  const UncertainTransform T_tracker_ref =
+      UncertainTransform::fromMessage(kTrackerPatientRef.R, kTrackerPatientRef.t, trackerCovariance());
+  const UncertainTransform T_tracker_pointer =
+      UncertainTransform::fromMessage(kTrackerPointer.R, kTrackerPointer.t, trackerCovariance());
+  const UncertainTransform T_ref_ct =
+      UncertainTransform::fromMessage(kPatientRefCt.R, kPatientRefCt.t, 1e-6 * Mat6::Identity());
+  const UncertainTransform T_pointer_tip =
+      UncertainTransform::fromMessage(kPointerTip.R, kPointerTip.t, 1e-8 * Mat6::Identity());
+  for (auto _ : state) {
+    const UncertainTransform T_ct_tip = T_ref_ct.inverse() * T_tracker_ref.inverse() * T_tracker_pointer * T_pointer_tip;
+    const PointErrorReport report = pointErrorReport(T_ct_tip, Vec3::Zero(), 0.95);
+    benchmark::DoNotOptimize(report);
+  }
+}
+
+void peer(benchmark::State& state) {
+  tf2::BufferCore buffer(ros::Duration(10.0));
+  buffer.setTransform(toMsg(kPatientRefCt, "patient_ref", "ct", 0.0), "bench", true);
+  buffer.setTransform(toMsg(kPointerTip, "pointer", "pointer_tip", 0.0), "bench", true);
+  for (int i = 1; i <= 10; ++i) {
+    buffer.setTransform(toMsg(kTrackerPatientRef, "tracker", "patient_ref", i), "bench", false);
+    buffer.setTransform(toMsg(kTrackerPointer, "tracker", "pointer", i), "bench", false);
+  }
+  for (auto _ : state) {
+    geometry_msgs::TransformStamped T = buffer.lookupTransform("ct", "pointer_tip", ros::Time(0));
+    benchmark::DoNotOptimize(T);
+  }
+}
+
+}  // namespace
+
+BENCHMARK(ours)->Name("chain_with_covariance_vs_tf2/ours");
+BENCHMARK(peer)->Name("chain_with_covariance_vs_tf2/peer");
+
+BENCHMARK_MAIN();
