@@ -97,6 +97,15 @@ if(CATKIN_ENABLE_TESTING)
     SURGNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/real")
   target_link_libraries(surgnav_core_tests surgnav_core)
 
+  # test/ros_unit/*.cpp: one gtest binary for the ROS layer that needs no master (message conversions).
+  file(GLOB SURGNAV_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros_unit/*.cpp)
+  if(SURGNAV_ROS_UNIT_TEST_SOURCES AND TARGET surgnav_ros)
+    catkin_add_gtest(surgnav_ros_unit_tests ${SURGNAV_ROS_UNIT_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    target_include_directories(surgnav_ros_unit_tests SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
+    target_link_libraries(surgnav_ros_unit_tests surgnav_ros)
+  endif()
+
   find_package(rostest REQUIRED)
   file(GLOB SURGNAV_ROSTESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros/*.test)
   foreach(launch_file ${SURGNAV_ROSTESTS})
