@@ -15,8 +15,8 @@ deps:
 
 configure: deps
 	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(BUILD_DIR)/devel \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR).configure.log 2>&1 \
-	  || { cat $(BUILD_DIR).configure.log; exit 1; }
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR)-configure.log 2>&1 \
+	  || { cat $(BUILD_DIR)-configure.log; exit 1; }
 
 build: configure
 	@cmake --build $(BUILD_DIR) -- -j$(JOBS)
@@ -32,4 +32,4 @@ bench: configure
 	@bash scripts/run_bench.sh $(BUILD_DIR)
 
 clean:
-	rm -rf $(BUILD_DIR) $(BUILD_DIR).configure.log
+	rm -rf $(BUILD_DIR) $(BUILD_DIR)-configure.log
