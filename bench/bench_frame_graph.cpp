@@ -1,0 +1,255 @@
+// The frame graph against tf2::BufferCore on the same scene, in the same process:
+//   tracker -> patient_ref, tracker -> pointer   tracked at 250 Hz, 10 s buffers full (2500 samples each)
+//   patient_ref -> ct, pointer -> pointer_tip    static
+// query "pointer_tip in ct" (T_ct_pointer_tip). Ours computes the covariance, the worst-case sources and the
+// point report at the tip (rms, bound, worst case); tf2 returns the bare transform.
+//
+// Pairs (scripts/run_bench.sh prints "ratio <name> <ours/peer>" from real_time):
+//   graph_lookup_latest_vs_tf2        time 0 (latest common time; both bodies share the tracker's stamps)
+//   graph_lookup_interpolated_vs_tf2  explicit stamps between samples, cycling uniformly over the 10 s buffer
+//   graph_insert_vs_tf2               one sample into a full buffer (ours: default covariance of the edge)
+//   graph_4_readers_vs_tf2            4 reader threads doing latest lookups while 1 writer inserts both bodies
+//                                     at 1 kHz; real_time per iteration is wall time / lookups per thread,
+//                                     measured identically on both sides.
+#include <benchmark/benchmark.h>
+
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <thread>
+
+#include <geometry_msgs/TransformStamped.h>
+#include <tf2/buffer_core.h>
+
+#include "surgnav/core/frame_graph.h"
+#include "surgnav/core/rotation.h"
+
+using namespace surgnav;
+
+namespace {
+
+constexpr double kRate = 250.0;      // Hz
+constexpr double kBuffer = 10.0;     // s
+constexpr double kStart = 1000.0;    // s, first stamp
+constexpr int kSamples = static_cast<int>(kRate * kBuffer);
+
+struct Pose {
+  Mat3 R;
+  Vec3 t;
+};
+
+// A slow, smooth motion of both bodies about 1.5 m from the camera.
+Pose patientRefAt(double t) {
+  return {matrixFromRpy(0.1 + 0.01 * std::sin(t), -0.2, 0.3), Vec3(0.05, -0.02 + 0.001 * std::sin(t), -1.50)};
+}
+Pose pointerAt(double t) {
+  return {matrixFromRpy(-0.4, 0.2 + 0.2 * std::sin(0.5 * t), 1.0 + 0.1 * t),
+          Vec3(0.12 + 0.02 * std::sin(t), 0.04, -1.45)};
+}
+const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
+const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
+
+Mat6 diagCov(double st, double sr) {
+  Vec6 s;
+  s << st, st, 2 * st, sr, sr, 0.5 * sr;
+  return s.cwiseAbs2().asDiagonal();
+}
+
+geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
+                                      double stamp) {
+  geometry_msgs::TransformStamped m;
+  m.header.frame_id = parent;
+  m.child_frame_id = child;
+  m.header.stamp = ros::Time(stamp);
+  m.transform.translation.x = p.t.x();
+  m.transform.translation.y = p.t.y();
+  m.transform.translation.z = p.t.z();
+  const Quat q(p.R);
+  m.transform.rotation.x = q.x();
+  m.transform.rotation.y = q.y();
+  m.transform.rotation.z = q.z();
+  m.transform.rotation.w = q.w();
+  return m;
+}
+
+struct OurScene {
+  FrameGraph graph;
+  double newest = 0.0;
+  OurScene() {
+    TrackedEdgeConfig cfg;
+    cfg.buffer_duration = kBuffer;
+    cfg.max_age = 1e9;  // benchmark clocks are synthetic
+    cfg.default_covariance = diagCov(2.5e-4, 1e-3);
+    graph.setTracked("tracker", "patient_ref", cfg);
+    graph.setTracked("tracker", "pointer", cfg);
+    graph.addStatic("patient_ref", "ct", kPatientRefCt.R, kPatientRefCt.t, diagCov(5e-4, 2e-3));
+    graph.addStatic("pointer", "pointer_tip", kPointerTip.R, kPointerTip.t, diagCov(2e-4, 0.0));
+    for (int k = 0; k < kSamples; ++k) insert(kStart + k / kRate);
+  }
+  void insert(double t) {
+    const Pose a = patientRefAt(t), b = pointerAt(t);
+    graph.addTrackedSample("patient_ref", t, a.R, a.t);
+    graph.addTrackedSample("pointer", t, b.R, b.t);
+    newest = t;
+  }
+};
+
+struct PeerScene {
+  tf2::BufferCore buffer{ros::Duration(kBuffer)};
+  double newest = 0.0;
+  PeerScene() {
+    buffer.setTransform(toMsg(kPatientRefCt, "patient_ref", "ct", 0.0), "bench", true);
+    buffer.setTransform(toMsg(kPointerTip, "pointer", "pointer_tip", 0.0), "bench", true);
+    for (int k = 0; k < kSamples; ++k) insert(kStart + k / kRate);
+  }
+  void insert(double t) {
+    buffer.setTransform(toMsg(patientRefAt(t), "tracker", "patient_ref", t), "bench");
+    buffer.setTransform(toMsg(pointerAt(t), "tracker", "pointer", t), "bench");
+    newest = t;
+  }
+};
+
+const std::string kTarget = "ct", kSource = "pointer_tip";
+
+// Query stamps between samples, spread uniformly over the buffer (skipping its first and last 50 ms).
+std::vector<double> interpolationStamps(double newest) {
+  std::vector<double> stamps;
+  const int n = 997;  // prime, so the phase within a sample interval varies
+  const double span = kBuffer - 0.2;
+  for (int i = 0; i < n; ++i) stamps.push_back(newest - kBuffer + 0.1 + span * (i + 0.37) / n);
+  return stamps;
+}
+
+// ----- lookups -----------------------------------------------------------------------------------------------
+
+void latestOurs(benchmark::State& state) {
+  OurScene s;
+  LookupResult r;
+  for (auto _ : state) {
+    s.graph.tryLookup(kTarget, kSource, 0.0, Vec3::Zero(), 0.95, r);
+    benchmark::DoNotOptimize(r.point.position.bound);
+  }
+  if (!r.ok()) state.SkipWithError(r.message.c_str());
+}
+
+void latestPeer(benchmark::State& state) {
+  PeerScene s;
+  geometry_msgs::TransformStamped out;
+  for (auto _ : state) {
+    out = s.buffer.lookupTransform(kTarget, kSource, ros::Time(0));
+    benchmark::DoNotOptimize(out.transform.translation.x);
+  }
+}
+
+void interpolatedOurs(benchmark::State& state) {
+  OurScene s;
+  const std::vector<double> stamps = interpolationStamps(s.newest);
+  LookupResult r;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    s.graph.tryLookup(kTarget, kSource, stamps[i], Vec3::Zero(), 0.95, r);
+    if (++i == stamps.size()) i = 0;
+    benchmark::DoNotOptimize(r.point.position.bound);
+  }
+  if (!r.ok()) state.SkipWithError(r.message.c_str());
+}
+
+void interpolatedPeer(benchmark::State& state) {
+  PeerScene s;
+  std::vector<ros::Time> stamps;
+  for (double t : interpolationStamps(s.newest)) stamps.push_back(ros::Time(t));
+  geometry_msgs::TransformStamped out;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    out = s.buffer.lookupTransform(kTarget, kSource, stamps[i]);
+    if (++i == stamps.size()) i = 0;
+    benchmark::DoNotOptimize(out.transform.translation.x);
+  }
+}
+
+// ----- insert ------------------------------------------------------------------------------------------------
+
+void insertOurs(benchmark::State& state) {
+  OurScene s;
+  const Pose p = pointerAt(s.newest);
+  double t = s.newest;
+  for (auto _ : state) {
+    t += 1.0 / kRate;
+    s.graph.addTrackedSample("pointer", t, p.R, p.t);
+  }
+}
+
+void insertPeer(benchmark::State& state) {
+  PeerScene s;
+  geometry_msgs::TransformStamped m = toMsg(pointerAt(s.newest), "tracker", "pointer", s.newest);
+  double t = s.newest;
+  for (auto _ : state) {
+    t += 1.0 / kRate;
+    m.header.stamp = ros::Time(t);
+    s.buffer.setTransform(m, "bench");
+  }
+}
+
+// ----- 4 readers + 1 writer at 1 kHz -------------------------------------------------------------------------
+
+template <class Scene>
+struct Shared {
+  std::unique_ptr<Scene> scene;
+  std::atomic<bool> stop{false};
+  std::thread writer;
+  void start() {
+    scene = std::make_unique<Scene>();
+    stop = false;
+    writer = std::thread([this] {
+      double t = scene->newest;
+      auto next = std::chrono::steady_clock::now();
+      while (!stop.load(std::memory_order_relaxed)) {
+        next += std::chrono::milliseconds(1);
+        std::this_thread::sleep_until(next);
+        t += 1e-3;
+        scene->insert(t);
+      }
+    });
+  }
+  void finish() {
+    stop = true;
+    writer.join();
+    scene.reset();
+  }
+};
+Shared<OurScene> g_ours;
+Shared<PeerScene> g_peer;
+
+void readersOurs(benchmark::State& state) {
+  if (state.thread_index() == 0) g_ours.start();
+  LookupResult r;
+  for (auto _ : state) {
+    g_ours.scene->graph.tryLookup(kTarget, kSource, 0.0, Vec3::Zero(), 0.95, r);
+    benchmark::DoNotOptimize(r.point.position.bound);
+  }
+  if (!r.ok()) state.SkipWithError(r.message.c_str());
+  if (state.thread_index() == 0) g_ours.finish();
+}
+
+void readersPeer(benchmark::State& state) {
+  if (state.thread_index() == 0) g_peer.start();
+  geometry_msgs::TransformStamped out;
+  for (auto _ : state) {
+    out = g_peer.scene->buffer.lookupTransform(kTarget, kSource, ros::Time(0));
+    benchmark::DoNotOptimize(out.transform.translation.x);
+  }
+  if (state.thread_index() == 0) g_peer.finish();
+}
+
+}  // namespace
+
+BENCHMARK(latestOurs)->Name("graph_lookup_latest_vs_tf2/ours");
+BENCHMARK(latestPeer)->Name("graph_lookup_latest_vs_tf2/peer");
+BENCHMARK(interpolatedOurs)->Name("graph_lookup_interpolated_vs_tf2/ours");
+BENCHMARK(interpolatedPeer)->Name("graph_lookup_interpolated_vs_tf2/peer");
+BENCHMARK(insertOurs)->Name("graph_insert_vs_tf2/ours");
+BENCHMARK(insertPeer)->Name("graph_insert_vs_tf2/peer");
+BENCHMARK(readersOurs)->Name("graph_4_readers_vs_tf2/ours")->Threads(4)->UseRealTime();
+BENCHMARK(readersPeer)->Name("graph_4_readers_vs_tf2/peer")->Threads(4)->UseRealTime();
+
+BENCHMARK_MAIN();
