@@ -378,3 +378,81 @@ TEST(RegistrationRealData, PlusLandmarkPairsRegisterWithSmallFre) {
   EXPECT_LT(res.fre_rms, 2e-3);
   EXPECT_GT(res.fre_rms, 1e-6);  // real data has noise
 }
+
+namespace {
+// Minimal reader of the PLUS MetaImage sequence header: per frame the 4x4 (mm) of the named transform and its
+// status. Returns false for a frame whose transform is missing or not OK.
+struct PlusFrames {
+  std::vector<Eigen::Matrix4d> ref_to_tracker, stylus_to_tracker;
+  std::vector<bool> ok;
+};
+
+PlusFrames readPlusSequence(const std::string& path) {
+  std::ifstream f(path);
+  EXPECT_TRUE(f.good()) << path;
+  PlusFrames out;
+  std::string line;
+  auto frameIndex = [](const std::string& key) { return std::stoi(key.substr(9, 4)); };  // Seq_FrameNNNN_
+  while (std::getline(f, line)) {
+    if (line.rfind("Seq_Frame", 0) != 0) continue;
+    const std::size_t eq = line.find('=');
+    std::string key = line.substr(0, eq);
+    key.erase(key.find_last_not_of(' ') + 1);
+    const std::string value = line.substr(eq + 1);
+    const int i = frameIndex(key);
+    if (static_cast<int>(out.ok.size()) <= i) {
+      out.ok.resize(i + 1, true);
+      out.ref_to_tracker.resize(i + 1, Eigen::Matrix4d::Zero());
+      out.stylus_to_tracker.resize(i + 1, Eigen::Matrix4d::Zero());
+    }
+    const std::string field = key.substr(14);
+    if (field == "ReferenceToTrackerTransform" || field == "StylusToTrackerTransform") {
+      std::istringstream s(value);
+      Eigen::Matrix4d M;
+      for (int k = 0; k < 16; ++k) s >> M(k / 4, k % 4);
+      (field[0] == 'R' ? out.ref_to_tracker : out.stylus_to_tracker)[i] = M;
+    } else if (field.find("TransformStatus") != std::string::npos && value.find("OK") == std::string::npos) {
+      out.ok[i] = false;
+    }
+  }
+  return out;
+}
+}  // namespace
+
+TEST(RegistrationRealData, PlusRecordingEndToEnd) {
+  // From the raw recording: StylusTip in Reference = inv(ReferenceToTracker) StylusToTracker StylusTipToStylus,
+  // averaged over each landmark's still window (frame ranges of the derived file), then registered to the
+  // phantom landmarks of the PLUS configuration. Cross-checked against the derived pairs and Eigen::umeyama.
+  const std::string dir = std::string(SURGNAV_SHARED_DATA_DIR) + "/plus_landmarks/";
+  const PlusFrames frames = readPlusSequence(dir + "EightLandmarkPointsTrackedForPhantomRegistration.igs.mha");
+  ASSERT_EQ(frames.ok.size(), 1000u);
+  // StylusTipToStylus translation from PlusDeviceSet_fCal_Sim_RecordPhantomLandmarks.xml (mm).
+  const Eigen::Vector4d tip_stylus(108.565, 7.77385, 2.5389, 1.0);
+  const auto rows = readCsv(dir + "landmark_point_pairs_derived.csv");
+  ASSERT_EQ(rows.size(), 8u);
+  RegistrationProblem P;
+  double worst_pair_diff = 0.0;
+  for (const auto& r : rows) {
+    Eigen::Vector4d sum = Eigen::Vector4d::Zero();
+    int count = 0;
+    for (int i = static_cast<int>(r[7]); i <= static_cast<int>(r[8]); ++i) {
+      if (!frames.ok[i]) continue;
+      sum += frames.ref_to_tracker[i].inverse() * frames.stylus_to_tracker[i] * tip_stylus;
+      ++count;
+    }
+    ASSERT_GT(count, 5);
+    const Vec3 tip_ref = 1e-3 * (sum / count).head<3>();
+    worst_pair_diff = std::max(worst_pair_diff, (tip_ref - 1e-3 * Vec3(r[4], r[5], r[6])).norm());
+    P.moving_points.push_back(1e-3 * Vec3(r[1], r[2], r[3]));
+    P.fixed_points.push_back(tip_ref);
+  }
+  const RegistrationResult res = registerPoints(P);
+  const Eigen::Matrix4d U = umeyamaOf(P.moving_points, P.fixed_points);
+  std::printf("[ PLUS   ] end to end: FRE %.4f mm (umeyama %.4f mm); collected pairs within %.4f mm of the "
+              "derived ones\n",
+              res.fre_rms * 1e3, freOf(U, P.moving_points, P.fixed_points) * 1e3, worst_pair_diff * 1e3);
+  // The derived file's detector averages its own window (not exactly these frames): same divot, within 1 mm.
+  EXPECT_LT(worst_pair_diff, 1e-3);
+  EXPECT_NEAR(res.fre_rms, freOf(U, P.moving_points, P.fixed_points), 1e-9);
+  EXPECT_LT(res.fre_rms, 2e-3);
+}
