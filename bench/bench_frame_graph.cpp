@@ -72,10 +72,16 @@ geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, 
   return m;
 }
 
+FrameGraphConfig graphConfig(bool memo) {
+  FrameGraphConfig c;
+  c.memoize_lookups = memo;
+  return c;
+}
+
 struct OurScene {
   FrameGraph graph;
   double newest = 0.0;
-  OurScene() {
+  explicit OurScene(bool memo = true) : graph(graphConfig(memo)) {
     TrackedEdgeConfig cfg;
     cfg.buffer_duration = kBuffer;
     cfg.max_age = 1e9;  // benchmark clocks are synthetic
@@ -123,7 +129,7 @@ std::vector<double> interpolationStamps(double newest) {
 // ----- lookups -----------------------------------------------------------------------------------------------
 
 void latestOurs(benchmark::State& state) {
-  OurScene s;
+  OurScene s(state.range(0) != 0);
   LookupResult r;
   for (auto _ : state) {
     s.graph.tryLookup(kTarget, kSource, 0.0, Vec3::Zero(), 0.95, r);
@@ -197,8 +203,9 @@ struct Shared {
   std::unique_ptr<Scene> scene;
   std::atomic<bool> stop{false};
   std::thread writer;
-  void start() {
-    scene = std::make_unique<Scene>();
+  template <class... Args>
+  void start(Args... args) {
+    scene = std::make_unique<Scene>(args...);
     stop = false;
     writer = std::thread([this] {
       double t = scene->newest;
@@ -221,7 +228,7 @@ Shared<OurScene> g_ours;
 Shared<PeerScene> g_peer;
 
 void readersOurs(benchmark::State& state) {
-  if (state.thread_index() == 0) g_ours.start();
+  if (state.thread_index() == 0) g_ours.start(state.range(0) != 0);
   LookupResult r;
   for (auto _ : state) {
     g_ours.scene->graph.tryLookup(kTarget, kSource, 0.0, Vec3::Zero(), 0.95, r);
@@ -243,13 +250,18 @@ void readersPeer(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(latestOurs)->Name("graph_lookup_latest_vs_tf2/ours");
+BENCHMARK(latestOurs)->Name("graph_lookup_latest_vs_tf2/ours")->Arg(1);
 BENCHMARK(latestPeer)->Name("graph_lookup_latest_vs_tf2/peer");
 BENCHMARK(interpolatedOurs)->Name("graph_lookup_interpolated_vs_tf2/ours");
 BENCHMARK(interpolatedPeer)->Name("graph_lookup_interpolated_vs_tf2/peer");
 BENCHMARK(insertOurs)->Name("graph_insert_vs_tf2/ours");
 BENCHMARK(insertPeer)->Name("graph_insert_vs_tf2/peer");
-BENCHMARK(readersOurs)->Name("graph_4_readers_vs_tf2/ours")->Threads(4)->UseRealTime();
+BENCHMARK(readersOurs)->Name("graph_4_readers_vs_tf2/ours")->Arg(1)->Threads(4)->UseRealTime();
 BENCHMARK(readersPeer)->Name("graph_4_readers_vs_tf2/peer")->Threads(4)->UseRealTime();
+// The same without the per-thread lookup memo (every lookup composes the chain): the cost of the computation.
+BENCHMARK(latestOurs)->Name("graph_lookup_latest_nomemo_vs_tf2/ours")->Arg(0);
+BENCHMARK(latestPeer)->Name("graph_lookup_latest_nomemo_vs_tf2/peer");
+BENCHMARK(readersOurs)->Name("graph_4_readers_nomemo_vs_tf2/ours")->Arg(0)->Threads(4)->UseRealTime();
+BENCHMARK(readersPeer)->Name("graph_4_readers_nomemo_vs_tf2/peer")->Threads(4)->UseRealTime();
 
 BENCHMARK_MAIN();

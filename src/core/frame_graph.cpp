@@ -12,6 +12,9 @@ namespace surgnav {
 
 namespace {
 
+/// Serial numbers of graphs (for the per-thread lookup memo; never reused, unlike addresses).
+std::atomic<std::uint64_t> g_next_graph_serial{1};
+
 /// Two stamps this close are the same sample (s).
 constexpr double kSameStampTolerance = 1e-9;
 
@@ -130,7 +133,8 @@ struct FrameGraph::Frame {
 
 // ---------------------------------------------------------------------------------------------------------------
 
-FrameGraph::FrameGraph(FrameGraphConfig config) : config_(config) {
+FrameGraph::FrameGraph(FrameGraphConfig config)
+    : config_(config), serial_(g_next_graph_serial.fetch_add(1, std::memory_order_relaxed)) {
   if (!(std::isfinite(config_.time_jump_tolerance) && config_.time_jump_tolerance >= 0.0)) {
     throw InvalidInputError("time_jump_tolerance must be finite and >= 0, got " +
                             fmtTime(config_.time_jump_tolerance));
@@ -222,6 +226,7 @@ void FrameGraph::setStaticImpl(const std::string& parent, const std::string& chi
   fc.static_bounds = bounds;
   fc.provenance = prov;
   fc.tracked.reset();
+  bumpVersion();
 }
 
 void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
@@ -313,6 +318,7 @@ void FrameGraph::setTracked(const std::string& tracker, const std::string& body,
   if (b.count > 0) b.prune();
   fc.parent = p;
   fc.kind = EdgeKind::Tracked;
+  bumpVersion();
 }
 
 void FrameGraph::removeEdge(const std::string& parent, const std::string& child) {
@@ -327,6 +333,7 @@ void FrameGraph::removeEdge(const std::string& parent, const std::string& child)
   fc.T_static = UncertainTransform();
   fc.static_bounds.reset();
   fc.tracked.reset();
+  bumpVersion();
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -337,7 +344,10 @@ bool FrameGraph::advanceClock(Stamp stamp) {
   while (true) {
     if (stamp < current - config_.time_jump_tolerance) return false;
     if (stamp <= current) return true;
-    if (now_.compare_exchange_weak(current, stamp, std::memory_order_acq_rel)) return true;
+    if (now_.compare_exchange_weak(current, stamp, std::memory_order_acq_rel)) {
+      bumpVersion();
+      return true;
+    }
   }
 }
 
@@ -350,6 +360,7 @@ void FrameGraph::clearTrackedBuffersLocked(Stamp new_now) {
   }
   now_.store(new_now, std::memory_order_release);
   time_jumps_.fetch_add(1, std::memory_order_relaxed);
+  bumpVersion();
 }
 
 InsertResult FrameGraph::setCurrentTime(Stamp now) {
@@ -370,6 +381,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
       if (std::abs(sample.stamp - newest) <= kSameStampTolerance) {
         b.at(b.count - 1) = sample;
         ++b.repeated_stamps;
+        bumpVersion();
         return InsertResult::RepeatedStampReplaced;
       }
       if (sample.stamp < newest) {
@@ -379,6 +391,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
     }
     b.pushBack(sample);
     b.prune();
+    bumpVersion();
     return InsertResult::Inserted;
   };
   auto findBuffer = [&]() -> TrackedBuffer& {
@@ -499,10 +512,19 @@ std::uint64_t FrameGraph::repeatedStamps() const {
 
 namespace {
 
-/// Scratch for the ancestor walks: one per thread, so the happy path does not allocate after warm-up.
+/// Scratch for the ancestor walks and the last successful lookup of this thread (the memo): one per thread,
+/// so the happy path does not allocate after warm-up and readers share nothing.
 struct Scratch {
   std::vector<FrameId> up_source, up_target;
+  std::uint64_t memo_graph = 0;    // serial of the graph the memo belongs to (0 = none)
+  std::uint64_t memo_version = 0;  // the graph's version when it was computed
+  std::string memo_target, memo_source;
+  Stamp memo_time = 0.0;
+  Vec3 memo_point = Vec3::Zero();
+  double memo_confidence = 0.0;
+  LookupResult memo_result;
 };
+
 Scratch& scratch() {
   thread_local Scratch s;
   return s;
@@ -540,6 +562,18 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
       return fail(LookupStatus::InvalidArgument, "confidence must be in (0, 1), got " + fmtTime(confidence));
     }
 
+    // The memo: the same query on an unchanged graph (no insert, clock change or structural change since)
+    // returns the same answer. The version is read before computing and bumped after every mutation, so a
+    // result is tagged with a version no newer than the data it saw.
+    Scratch& sc = scratch();
+    const std::uint64_t version = version_.load(std::memory_order_acquire);
+    if (config_.memoize_lookups && sc.memo_graph == serial_ && sc.memo_version == version &&
+        sc.memo_time == time && sc.memo_confidence == confidence && sc.memo_point == point_source &&
+        sc.memo_source == source && sc.memo_target == target) {
+      out = sc.memo_result;
+      return;
+    }
+
     std::shared_lock<std::shared_mutex> lock(topology_mutex_);
     const FrameId s_id = findFrameLocked(source);
     const FrameId t_id = findFrameLocked(target);
@@ -551,7 +585,6 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
     }
 
     // Ancestor chains, each ending at its root.
-    Scratch& sc = scratch();
     auto walk = [&](FrameId id, std::vector<FrameId>& up) {
       up.clear();
       for (FrameId a = id; a != kNoFrame; a = frames_[a]->parent) up.push_back(a);
@@ -615,12 +648,14 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
     const Stamp now_stamp = now();
 
     // Evaluate one edge: T_parent_child at t_query, or a failure status.
-    auto evaluate = [&](FrameId child, UncertainTransform& T) -> bool {
+    // Static edges are used in place (no copy): `use` points at the edge's transform or at T.
+    auto evaluate = [&](FrameId child, UncertainTransform& T, const UncertainTransform*& use) -> bool {
       const Frame& f = *frames_[child];
       if (f.kind == EdgeKind::Static) {
-        T = f.T_static;
+        use = &f.T_static;
         return true;
       }
+      use = &T;
       const TrackedBuffer& b = *f.tracked;
       const TrackedEdgeConfig& cfg = b.config;  // changed only under the exclusive topology lock
       TrackedSample s0, s1;
@@ -718,10 +753,11 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
 
     // T_common_source = T(us[i-1]) ... T(us[0]); T_common_target likewise; then T_target_source.
     UncertainTransform edge_T;
+    const UncertainTransform* use = nullptr;
     auto chain = [&](const std::vector<FrameId>& up, std::size_t n, UncertainTransform& T) -> bool {
       for (std::size_t k = n; k-- > 0;) {
-        if (!evaluate(up[k], edge_T)) return false;
-        if (k == n - 1) T = edge_T; else T = T * edge_T;
+        if (!evaluate(up[k], edge_T, use)) return false;
+        if (k == n - 1) T = *use; else T = T * *use;
       }
       return true;
     };
@@ -737,6 +773,16 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
     }
     lock.unlock();
     out.point = pointErrorReport(out.T_target_source, point_source, confidence);
+    if (config_.memoize_lookups) {
+      sc.memo_graph = serial_;
+      sc.memo_version = version;
+      sc.memo_target = target;
+      sc.memo_source = source;
+      sc.memo_time = time;
+      sc.memo_point = point_source;
+      sc.memo_confidence = confidence;
+      sc.memo_result = out;
+    }
   } catch (const std::exception& e) {
     out.status = LookupStatus::InvalidArgument;
     out.message = std::string("lookup '") + target + "' <- '" + source + "' failed: " + e.what();

@@ -590,5 +590,53 @@ TEST(FrameGraph, BufferStaysBoundedAtOneKilohertz) {
   EXPECT_EQ(g.tryLookup("tracker", "fast", s.front().stamp - 0.01).status, LookupStatus::Extrapolation);
 }
 
+// The per-thread memo never returns an answer the graph no longer gives: a random sequence of inserts,
+// clock changes, lost reports, replacements and queries, against a graph without the memo.
+TEST(FrameGraph, MemoAgreesWithUnmemoizedGraph) {
+  FrameGraphConfig no_memo;
+  no_memo.memoize_lookups = false;
+  FrameGraph a, b(no_memo);
+  std::mt19937 rng(41);
+  std::uniform_int_distribution<int> op(0, 9);
+  TrackedEdgeConfig cfg;
+  cfg.max_age = 0.05;
+  for (FrameGraph* g : {&a, &b}) {
+    g->setTracked("tracker", "pointer", cfg);
+    g->addStatic("pointer", "tip", Mat3::Identity(), Vec3(0, 0, 0.1), Mat6::Identity() * 1e-6);
+    g->addStatic("tracker", "ct", Mat3::Identity(), Vec3(1, 0, 0));
+  }
+  double t = 1.0;
+  int ok = 0, not_ok = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const int o = op(rng);
+    const Mat3 R = randomRotation(rng);
+    const Vec3 p = randomVec(rng, 1.0);
+    for (FrameGraph* g : {&a, &b}) {
+      if (o <= 3) g->addTrackedSample("pointer", t, R, p);
+      if (o == 4) g->setCurrentTime(t + 0.06);
+      if (o == 5 && i % 7 == 0) g->markMissing("pointer", t);
+      if (o == 6 && i % 5 == 0) g->replaceStatic("tracker", "ct", R, p);
+    }
+    if (o <= 5) t += 0.01;
+    for (double q : {0.0, t - 0.015}) {
+      const LookupResult ra = a.tryLookup("ct", "tip", q, Vec3(0.01, 0, 0));
+      const LookupResult ra2 = a.tryLookup("ct", "tip", q, Vec3(0.01, 0, 0));  // memo hit when ok
+      const LookupResult rb = b.tryLookup("ct", "tip", q, Vec3(0.01, 0, 0));
+      ASSERT_EQ(ra.status, rb.status) << i;
+      ASSERT_EQ(ra2.status, rb.status) << i;
+      if (!rb.ok()) {
+        ++not_ok;
+        continue;
+      }
+      ++ok;
+      ASSERT_EQ((ra2.T_target_source.translation() - rb.T_target_source.translation()).norm(), 0.0) << i;
+      ASSERT_EQ((ra.point.point.covariance - rb.point.point.covariance).norm(), 0.0) << i;
+      ASSERT_EQ(ra2.stamp, rb.stamp);
+    }
+  }
+  EXPECT_GT(ok, 500);
+  EXPECT_GT(not_ok, 100);
+}
+
 }  // namespace
 }  // namespace surgnav

@@ -50,6 +50,10 @@
 // value a reader uses was copied under a lock, so there are no torn reads. The clock is an atomic.
 // Lock order: topology, then one edge at a time (never two edge locks at once).
 //
+// Memo: each reader thread keeps its last successful lookup, tagged with the graph's version (an atomic counter
+// bumped after every insert, clock advance, clear or structural change); an identical query on an unchanged
+// graph copies it (watches and services re-asking between tracker frames). FrameGraphConfig::memoize_lookups.
+//
 // Allocation on the non-throwing happy path: no strings and no exceptions. UncertainTransform keeps its error
 // sources in a std::vector, so composing allocates a few small vectors; reusing a LookupResult across calls
 // reuses its path storage.
@@ -103,6 +107,9 @@ struct TrackedEdgeConfig {
 /// Graph-wide settings.
 struct FrameGraphConfig {
   double time_jump_tolerance = 1.0;  ///< s; a stamp this much older than now() clears the tracked buffers
+  /// Per-thread memo of the last successful lookup: the same query (frames, time, point, confidence) on an
+  /// unchanged graph (no sample, clock advance or structural change since) returns the memoized result.
+  bool memoize_lookups = true;
 };
 
 /// One tracker sample of T_tracker_body.
@@ -282,13 +289,17 @@ class FrameGraph {
   InsertResult insertSample(const std::string& body, TrackedSample sample, bool check_covariance);
   bool advanceClock(Stamp stamp);  // false when stamp is a backwards jump
   void clearTrackedBuffersLocked(Stamp new_now);
+  /// After every mutation (release): the lookup memo keys on this.
+  void bumpVersion() { version_.fetch_add(1, std::memory_order_acq_rel); }
 
   FrameGraphConfig config_;
+  std::uint64_t serial_;
   mutable std::shared_mutex topology_mutex_;
   std::vector<std::unique_ptr<Frame>> frames_;
   std::unordered_map<std::string, FrameId> ids_;
   std::atomic<Stamp> now_{0.0};
   std::atomic<std::uint64_t> time_jumps_{0};
+  std::atomic<std::uint64_t> version_{0};
 };
 
 }  // namespace surgnav
