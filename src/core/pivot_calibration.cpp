@@ -22,11 +22,28 @@ struct Fit {
   double cond = 0.0, spread = 0.0, ss = 0.0;
   Vec3 ss_axes = Vec3::Zero();
   int n = 0;
+  std::vector<double> dist;  // |r_k| per input pose (used poses only; 0 for the others)
 };
 
-double angleBetween(const Mat3& A, const Mat3& B) {
-  const double c = 0.5 * ((A.transpose() * B).trace() - 1.0);
+// trace(A^T B) = 1 + 2 cos(angle between A and B): monotone in the angle, no acos needed to compare.
+inline double traceAtB(const Mat3& A, const Mat3& B) { return A.cwiseProduct(B).sum(); }
+
+double angleFromTrace(double tr) {
+  const double c = 0.5 * (tr - 1.0);
   return std::acos(std::max(-1.0, std::min(1.0, c)));
+}
+
+// Nearest rotation of an almost-orthonormal R: Newton-Schulz polar iterations R <- R (3I - R^T R) / 2
+// (quadratic convergence; from 1e-2 to 1e-16 in four steps), SVD projection if that has not converged.
+Mat3 reorthonormalize(const Mat3& R) {
+  Mat3 X = R;
+  for (int i = 0; i < 4; ++i) {
+    const Mat3 E = X.transpose() * X - Mat3::Identity();
+    if (E.cwiseAbs().maxCoeff() < 1e-15) return X;
+    X = X - 0.5 * X * E;
+  }
+  if ((X.transpose() * X - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-13) return X;
+  return orthonormalizeSvd(R);
 }
 
 }  // namespace
@@ -51,7 +68,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
         << poses[k].R.determinant() << ", tolerance " << o.rotation_tolerance;
       throw InvalidInputError(s.str());
     }
-    R[k] = orthonormalizeSvd(poses[k].R);
+    R[k] = reorthonormalize(poses[k].R);
   }
   if (N < static_cast<std::size_t>(o.min_poses)) {
     std::ostringstream s;
@@ -83,18 +100,18 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     // Angular spread: two-sweep farthest point from the chordal mean.
     const Mat3 Rmean = orthonormalizeSvd(Rbar.determinant() > 0.0 ? Rbar : Mat3(Rbar + 1e-12 * Mat3::Identity()));
     std::size_t a = 0;
-    double best = -1.0;
+    double tmin = 4.0;  // trace in [-1, 3]; the smallest is the largest angle
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
-      const double ang = angleBetween(Rmean, R[k]);
-      if (ang > best) best = ang, a = k;
+      const double tr = traceAtB(Rmean, R[k]);
+      if (tr < tmin) tmin = tr, a = k;
     }
-    best = 0.0;
+    tmin = 4.0;
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
-      best = std::max(best, angleBetween(R[a], R[k]));
+      tmin = std::min(tmin, traceAtB(R[a], R[k]));
     }
-    f.spread = best;
+    f.spread = angleFromTrace(tmin);
     // A^T A = n [I, -Rbar^T; -Rbar, I]; its eigenvalues are n (1 +- sigma_i(Rbar)).
     Mat6 ata;
     ata << Mat3::Identity(), -Rbar.transpose(), -Rbar, Mat3::Identity();
@@ -128,11 +145,13 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     }
     f.tip = B.householderQr().solve(c);
     f.post = Rbar * f.tip + pbar;
+    f.dist.assign(N, 0.0);
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
       const Vec3 r = R[k] * f.tip + poses[k].p - f.post;
       f.ss += r.squaredNorm();
       f.ss_axes += r.cwiseAbs2();
+      f.dist[k] = r.norm();
     }
     return f;
   };
@@ -144,7 +163,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
       bool any = false;
       for (std::size_t k = 0; k < N; ++k) {
         if (!res.used[k]) continue;
-        if ((R[k] * f.tip + poses[k].p - f.post).norm() > thr) {
+        if (f.dist[k] > thr) {
           res.used[k] = false;
           any = true;
         }
