@@ -15,6 +15,7 @@
 //
 // The graph clock `now()` is the newest of (every tracked stamp inserted, every setCurrentTime()). The ROS
 // layer should call setCurrentTime(ros::Time::now()) so that bodies that stop reporting become STALE.
+// All tracked edges and setCurrentTime must use ONE clock (the time-jump rule below compares across edges).
 //
 // Evaluation of a tracked edge at a query (first failing check wins; the result names the edge and numbers):
 //   MISSING        no sample yet, or the sample(s) used (the newest for a query after it) is a "lost" report;
