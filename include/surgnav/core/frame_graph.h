@@ -233,7 +233,8 @@ class FrameGraph {
 
   // ----- tracker input (thread-safe against lookups and other inserts) -----
   /// One sample of T_tracker_body for the tracked edge of `body`. covariance: message convention, none = the
-  /// edge's default. A NaN/Inf pose marks the edge MISSING at that stamp and then throws InvalidInputError
+  /// edge's default (cheapest: validated once in setTracked). A given covariance is validated with
+  /// checkCovariance unless it equals the last one that passed on this edge. A NaN/Inf pose marks the edge MISSING at that stamp and then throws InvalidInputError
   /// naming the body and field; a non-orthonormal rotation or bad covariance throws without changing the edge.
   /// UnknownFrameError / TreeStructureError when body has no tracked edge.
   InsertResult addTrackedSample(const std::string& body, Stamp stamp, const Mat3& R_tracker_body,
