@@ -98,7 +98,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     const Mat3 Rbar = Rsum / n;
     const Vec3 pbar = psum / n;
     // Angular spread: two-sweep farthest point from the chordal mean.
-    const Mat3 Rmean = orthonormalizeSvd(Rbar.determinant() > 0.0 ? Rbar : Mat3(Rbar + 1e-12 * Mat3::Identity()));
+    const Mat3 Rmean = orthonormalizeSvd(Rbar);  // chordal mean (proper rotation by the SVD projection)
     std::size_t a = 0;
     double tmin = 4.0;  // trace in [-1, 3]; the smallest is the largest angle
     for (std::size_t k = 0; k < N; ++k) {
