@@ -5,6 +5,8 @@
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
 export PATH := /usr/bin:/bin:$(PATH)
+# The devel space sits beside build/, not inside it: rosrun ignores executables below <package>/build/.
+DEVEL_DIR ?= $(if $(filter $(CURDIR)/build,$(BUILD_DIR)),$(CURDIR)/devel,$(BUILD_DIR)/devel)
 JOBS ?= 2
 WERROR := $(if $(filter true,$(CI)),ON,OFF)
 
@@ -14,7 +16,7 @@ deps:
 	@bash scripts/install_deps.sh
 
 configure: deps
-	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(BUILD_DIR)/devel \
+	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(DEVEL_DIR) \
 	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR)-configure.log 2>&1 \
 	  || { cat $(BUILD_DIR)-configure.log; exit 1; }
 
@@ -22,14 +24,14 @@ build: configure
 	@cmake --build $(BUILD_DIR) -- -j$(JOBS)
 
 test: build
-	@bash scripts/run_tests.sh $(BUILD_DIR)
+	@bash scripts/run_tests.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 demo: build
-	@bash scripts/run_demo.sh $(BUILD_DIR)
+	@bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
 	@bash scripts/run_bench.sh $(BUILD_DIR)
 
 clean:
-	rm -rf $(BUILD_DIR) $(BUILD_DIR)-configure.log
+	rm -rf $(BUILD_DIR) $(DEVEL_DIR) $(BUILD_DIR)-configure.log

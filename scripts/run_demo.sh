@@ -2,4 +2,5 @@
 # The main job of `make demo`.
 set -euo pipefail
 build_dir=${1:-build}
-"$build_dir/devel/lib/surgnav/surgnav_example"
+devel_dir=${2:-$build_dir/devel}
+"$devel_dir/lib/surgnav/surgnav_example"

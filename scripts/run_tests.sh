@@ -3,10 +3,11 @@
 # summary "N passed, N failed" from the JUnit results. Exits non-zero on any failure or when no test ran.
 set -uo pipefail
 build_dir=${1:-build}
+devel_dir=${2:-$build_dir/devel}
 results="$build_dir/test_results"
 rm -rf "$results"
 # shellcheck disable=SC1091
-set +u; source "$build_dir/devel/setup.bash"; set -u
+set +u; source "$devel_dir/setup.bash"; set -u
 cmake --build "$build_dir" --target tests -- -j"${JOBS:-2}" || { echo "0 passed, 1 failed (test build)"; exit 1; }
 cmake --build "$build_dir" --target run_tests -- -j1
 /usr/bin/python3 "$(dirname "$0")/test_summary.py" "$results"

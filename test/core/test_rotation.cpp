@@ -85,7 +85,9 @@ TEST(RotationRoundTrip, ExpLogOverTheWholeRangeIncludingNearPi) {
       const Vec3 w2 = logSO3(R);
       expectMatrixNear(expSO3(w2), R, 1e-12);
       EXPECT_NEAR(w2.norm(), angle, 1e-9) << "angle " << angle;
-      if (angle < M_PI - 1e-6) EXPECT_LE((w2 - w).norm(), 1e-8) << "angle " << angle;
+      if (angle < M_PI - 1e-6) {
+        EXPECT_LE((w2 - w).norm(), 1e-8) << "angle " << angle;
+      }
     }
   }
 }
@@ -105,7 +107,9 @@ TEST(RotationRoundTrip, CayleyRoundTripAndHalfTurnRefused) {
     const Vec3 w = randomRotationVector(rng, angle);
     const Mat3 R = expSO3(w);
     const Vec3 c = inverseCayley(R);
-    if (angle > 0.0) EXPECT_NEAR(c.norm(), std::tan(angle / 2), 1e-6 * std::max(1.0, std::tan(angle / 2)));
+    if (angle > 0.0) {
+      EXPECT_NEAR(c.norm(), std::tan(angle / 2), 1e-6 * std::max(1.0, std::tan(angle / 2)));
+    }
     expectMatrixNear(cayley(c), R, 1e-10);
   }
   try {
