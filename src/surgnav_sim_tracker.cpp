@@ -1,0 +1,402 @@
+// surgnav_sim_tracker: a simulated optical tracker for the default scene (ROS node).
+//
+// Publishes, at ~rate Hz, every tracked body of the scene that the scripted scenario knows (patient_ref, pointer,
+// us_probe; include/surgnav/core/sim_scenario.h has the timeline) on the body's topic from the scene, in the
+// body's message type (PoseStamped / TransformStamped / PoseWithCovarianceStamped), header.frame_id = the body's
+// frame_id (the tracker frame), translation divided by the body's unit_scale, stamp = ros::Time::now() at the
+// sample (so it follows /clock under use_sim_time). An occluded body is simply not published.
+// Pacing is by wall time (absolute deadlines, no drift); the scenario time of sample k is k / rate (then modulo
+// the scenario length when looping), so the script and the noise sequence are reproducible for a seed.
+// Noise: for a `markers` error model, each marker (scene geometry, in the tracker frame at the true pose) gets
+// Gaussian FLE with the scene's marker covariance (fle_rms: sigma = fle_rms / sqrt 3 per axis) and the pose is
+// refitted by SVD; for a `fixed` model the pose is perturbed by a draw from its covariance; for `message` by
+// 0.25 mm / 1 mrad per axis, carried in the message.
+//
+// Private parameters:
+//   scene (string, required; launch/sim.launch passes $(find surgnav)/config/default_scene.yaml)
+//   rate (Hz, default 60, (0, 1000]), seed (int, default 1: occlusion schedule and noise),
+//   duration (s of scenario time, 0 = run forever, looping the scenario; default 0),
+//   start_delay (s of wall time before the first sample; default 0),
+//   noise (bool, default true), occlusions (bool, default true),
+//   hold_breath_during_pivot (bool, default true), breathing_amplitude (m, default 0.0015),
+//   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration).
+// Topics (private namespace ~ = /<node name>/):
+//   ~ground_truth/<frame> (PoseStamped, per sample, also while occluded): true pose of patient_ref, pointer,
+//       us_probe in the tracker frame, same stamp as the measurement;
+//   ~ground_truth/pointer_tip_in_ct (PointStamped, frame ct, per sample): true tip in CT;
+//   ~ground_truth/ct (PoseStamped, latched, frame patient_ref): the true registration T_patient_ref_ct;
+//   ~ground_truth/pointer_tip (PoseStamped, latched, frame pointer): the true tip offset (0, 0, -0.16);
+//   ~ground_truth/fiducials_ct, ~ground_truth/fiducials_ref (PoseArray, latched, frames ct / patient_ref):
+//       the fiducials in order (index k = "fiducial k"), positions only (orientation identity);
+//   ~phase (std_msgs/String, latched, on change): "waiting" (start_delay), "start", "pivot", "transfer",
+//       "fiducial <k>" (k 0-based), "trace", then "done" when a finite duration ends.
+// Parameters it sets (for scripts): ~total_duration, ~phase_names, ~phase_starts, ~phase_ends (scenario time,
+// s), ~fiducials_ct and ~fiducials_ref (flat [x0, y0, z0, x1, ...], m), ~T_patient_ref_ct
+// ([x, y, z, qx, qy, qz, qw]), ~occlusion_schedule (strings "frame start end", scenario time, s).
+#include <cmath>
+#include <cstdio>
+#include <exception>
+#include <memory>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <geometry_msgs/PointStamped.h>
+#include <geometry_msgs/PoseArray.h>
+#include <geometry_msgs/PoseStamped.h>
+#include <geometry_msgs/PoseWithCovarianceStamped.h>
+#include <geometry_msgs/TransformStamped.h>
+#include <ros/ros.h>
+#include <std_msgs/String.h>
+
+#include <Eigen/Eigenvalues>
+
+#include "surgnav/core/body_error_model.h"
+#include "surgnav/core/errors.h"
+#include "surgnav/core/rotation.h"
+#include "surgnav/core/scene_config.h"
+#include "surgnav/core/sim_scenario.h"
+#include "surgnav/core/uncertain_transform.h"
+
+using namespace surgnav;
+using namespace surgnav::sim;
+
+namespace {
+
+void setPose(geometry_msgs::Pose& pose, const Mat3& R, const Vec3& t) {
+  pose.position.x = t.x();
+  pose.position.y = t.y();
+  pose.position.z = t.z();
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(R));
+  pose.orientation.x = q(0);
+  pose.orientation.y = q(1);
+  pose.orientation.z = q(2);
+  pose.orientation.w = q(3);
+}
+
+void setTransform(geometry_msgs::Transform& tf, const Mat3& R, const Vec3& t) {
+  tf.translation.x = t.x();
+  tf.translation.y = t.y();
+  tf.translation.z = t.z();
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(R));
+  tf.rotation.x = q(0);
+  tf.rotation.y = q(1);
+  tf.rotation.z = q(2);
+  tf.rotation.w = q(3);
+}
+
+/// A square root L (L L^T = C) of a PSD matrix, robust for semi-definite ones.
+Mat6 psdSqrt(const Mat6& C) {
+  Eigen::SelfAdjointEigenSolver<Mat6> eig(0.5 * (C + C.transpose()));
+  return eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+}
+
+/// One simulated tracked body and its reusable messages.
+struct BodyOutput {
+  SimBody body = SimBody::Pointer;
+  TrackedBodyConfig config;
+  ros::Publisher pub;
+  ros::Publisher truth_pub;
+  // Noise: markers (refit) or a Gaussian in the message convention (fixed / message models).
+  std::optional<MarkerPoseSimulator> markers;
+  bool isotropic_markers = true;
+  BodyErrorModel marker_model;  // isotropic: pose-independent internal covariance
+  Mat6 message_cov = Mat6::Zero();
+  Mat6 message_cov_sqrt = Mat6::Zero();
+  // Messages reused every sample (no per-message allocation of the frame id strings).
+  geometry_msgs::PoseStamped pose_msg;
+  geometry_msgs::TransformStamped transform_msg;
+  geometry_msgs::PoseWithCovarianceStamped pwc_msg;
+  geometry_msgs::PoseStamped truth_msg;
+};
+
+template <typename T>
+T param(ros::NodeHandle& nh, const std::string& name, const T& def) {
+  T v;
+  nh.param<T>(name, v, def);
+  return v;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ros::init(argc, argv, "surgnav_sim_tracker");
+  ros::NodeHandle nh;
+  ros::NodeHandle pnh("~");
+  try {
+    const double rate = param<double>(pnh, "rate", 60.0);
+    const int seed = param<int>(pnh, "seed", 1);
+    const std::string scene_path = param<std::string>(pnh, "scene", "");
+    const double duration = param<double>(pnh, "duration", 0.0);
+    const double start_delay = param<double>(pnh, "start_delay", 0.0);
+    const bool noise = param<bool>(pnh, "noise", true);
+    const bool occlusions = param<bool>(pnh, "occlusions", true);
+    if (!(rate > 0.0 && rate <= 1000.0)) throw InvalidInputError("~rate must be in (0, 1000] Hz");
+    if (!(duration >= 0.0) || !std::isfinite(duration)) throw InvalidInputError("~duration must be >= 0 s");
+    if (!(start_delay >= 0.0) || !std::isfinite(start_delay)) throw InvalidInputError("~start_delay must be >= 0 s");
+    if (scene_path.empty()) {
+      throw InvalidInputError("~scene is not set (launch/sim.launch passes $(find surgnav)/config/default_scene.yaml)");
+    }
+
+    SimScenarioConfig sc_config;
+    sc_config.seed = static_cast<unsigned>(seed);
+    sc_config.hold_breath_during_pivot =
+        param<bool>(pnh, "hold_breath_during_pivot", sc_config.hold_breath_during_pivot);
+    sc_config.breathing_amplitude = param<double>(pnh, "breathing_amplitude", sc_config.breathing_amplitude);
+    sc_config.trace_duration = param<double>(pnh, "trace_duration", sc_config.trace_duration);
+    if (!occlusions) sc_config.occlusion_count = {{0, 0, 0}};
+    const SimScenario scenario(sc_config);
+
+    const SceneConfig scene = loadSceneConfigFile(scene_path);
+    std::vector<std::unique_ptr<BodyOutput>> bodies;
+    for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
+      SimBody b;
+      if (!bodyFromFrameName(tb.frame, b)) {
+        ROS_WARN("surgnav_sim_tracker: the scenario does not script tracked body '%s' (topic %s): not simulated",
+                 tb.frame.c_str(), tb.topic.c_str());
+        continue;
+      }
+      auto out = std::make_unique<BodyOutput>();
+      out->body = b;
+      out->config = tb;
+      const std::string frame_id = tb.frame_id.empty() ? tb.parent : tb.frame_id;
+      switch (tb.message_type) {
+        case TrackerMessageType::PoseStamped:
+          out->pub = nh.advertise<geometry_msgs::PoseStamped>(tb.topic, 100);
+          break;
+        case TrackerMessageType::TransformStamped:
+          out->pub = nh.advertise<geometry_msgs::TransformStamped>(tb.topic, 100);
+          break;
+        case TrackerMessageType::PoseWithCovarianceStamped:
+          out->pub = nh.advertise<geometry_msgs::PoseWithCovarianceStamped>(tb.topic, 100);
+          break;
+      }
+      out->pose_msg.header.frame_id = frame_id;
+      out->transform_msg.header.frame_id = frame_id;
+      out->transform_msg.child_frame_id = tb.frame;
+      out->pwc_msg.header.frame_id = frame_id;
+      out->truth_msg.header.frame_id = tb.parent;
+      out->truth_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + tb.frame, 100);
+
+      const BodyErrorModelConfig& em = tb.error_model;
+      if (em.type == BodyErrorModelType::Markers) {
+        out->markers.emplace(em.markers, em.marker_covariances);
+        const Mat3 C0 = em.marker_covariances.front();
+        out->isotropic_markers = true;
+        for (const Mat3& C : em.marker_covariances) {
+          const double s = C.trace() / 3.0;
+          if ((C - s * Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-12 * s || std::abs(C.trace() - C0.trace()) > 1e-12 * s) {
+            out->isotropic_markers = false;
+          }
+        }
+        if (out->isotropic_markers) out->marker_model = markerBodyErrorModel(em.markers, em.fle_rms);
+      } else if (em.type == BodyErrorModelType::Fixed) {
+        out->message_cov = em.covariance;
+      } else {
+        Vec6 sig;
+        sig << 2.5e-4, 2.5e-4, 2.5e-4, 1e-3, 1e-3, 1e-3;
+        out->message_cov = sig.cwiseAbs2().asDiagonal();
+      }
+      out->message_cov_sqrt = psdSqrt(out->message_cov);
+      ROS_INFO("surgnav_sim_tracker: %s on %s (%s, %s noise)", tb.frame.c_str(), tb.topic.c_str(),
+               toString(tb.message_type).c_str(), noise ? toString(em.type).c_str() : "no");
+      bodies.push_back(std::move(out));
+    }
+    if (bodies.empty()) throw InvalidInputError("scene '" + scene_path + "' has no body the scenario scripts");
+
+    // ----- ground truth that does not change: latched -----
+    ros::Publisher phase_pub = pnh.advertise<std_msgs::String>("phase", 1, true);
+    ros::Publisher tip_ct_pub = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/pointer_tip_in_ct", 100);
+    ros::Publisher ct_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/ct", 1, true);
+    ros::Publisher tip_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/pointer_tip", 1, true);
+    ros::Publisher fid_ct_pub = pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ct", 1, true);
+    ros::Publisher fid_ref_pub = pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ref", 1, true);
+
+    std_msgs::String phase_msg;
+    phase_msg.data = "waiting";
+    phase_pub.publish(phase_msg);
+
+    // Parameters for scripts.
+    {
+      std::vector<std::string> names;
+      std::vector<double> starts, ends;
+      for (const SimPhase& p : scenario.phases()) {
+        names.push_back(p.name);
+        starts.push_back(p.start);
+        ends.push_back(p.end);
+      }
+      pnh.setParam("total_duration", scenario.totalDuration());
+      pnh.setParam("phase_names", names);
+      pnh.setParam("phase_starts", starts);
+      pnh.setParam("phase_ends", ends);
+      std::vector<double> fct, fref;
+      for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
+        for (int i = 0; i < 3; ++i) {
+          fct.push_back(scenario.fiducialsCt()[k](i));
+          fref.push_back(scenario.fiducialsRef()[k](i));
+        }
+      }
+      pnh.setParam("fiducials_ct", fct);
+      pnh.setParam("fiducials_ref", fref);
+      const SimPose& T = scenario.T_patient_ref_ct();
+      const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(T.R));
+      pnh.setParam("T_patient_ref_ct", std::vector<double>{T.t.x(), T.t.y(), T.t.z(), q(0), q(1), q(2), q(3)});
+      std::vector<std::string> occ;
+      for (const SimOcclusion& o : scenario.occlusions()) {
+        char buf[128];
+        std::snprintf(buf, sizeof buf, "%s %.3f %.3f", frameName(o.body), o.start, o.end);
+        occ.emplace_back(buf);
+        ROS_INFO("surgnav_sim_tracker: occlusion of %s in [%.3f, %.3f) s", frameName(o.body), o.start, o.end);
+      }
+      pnh.setParam("occlusion_schedule", occ);
+    }
+
+    if (start_delay > 0.0) ros::WallDuration(start_delay).sleep();
+    // Under use_sim_time, wait for the first /clock message so that no sample is stamped 0.
+    while (ros::ok() && !ros::Time::isValid()) ros::WallDuration(0.01).sleep();
+    if (!ros::ok()) return 0;
+    while (ros::ok() && ros::Time::now().isZero()) ros::WallDuration(0.01).sleep();
+
+    {
+      const ros::Time now = ros::Time::now();
+      geometry_msgs::PoseStamped ct;
+      ct.header.stamp = now;
+      ct.header.frame_id = "patient_ref";
+      setPose(ct.pose, scenario.T_patient_ref_ct().R, scenario.T_patient_ref_ct().t);
+      ct_pub.publish(ct);
+      geometry_msgs::PoseStamped tip;
+      tip.header.stamp = now;
+      tip.header.frame_id = "pointer";
+      setPose(tip.pose, Mat3::Identity(), kPointerTipOffset);
+      tip_pub.publish(tip);
+      geometry_msgs::PoseArray fct, fref;
+      fct.header.stamp = fref.header.stamp = now;
+      fct.header.frame_id = "ct";
+      fref.header.frame_id = "patient_ref";
+      for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
+        geometry_msgs::Pose p;
+        setPose(p, Mat3::Identity(), scenario.fiducialsCt()[k]);
+        fct.poses.push_back(p);
+        setPose(p, Mat3::Identity(), scenario.fiducialsRef()[k]);
+        fref.poses.push_back(p);
+      }
+      fid_ct_pub.publish(fct);
+      fid_ref_pub.publish(fref);
+    }
+
+    std::seed_seq seq{static_cast<unsigned>(seed), 0x5eedu};
+    std::mt19937 rng(seq);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    geometry_msgs::PointStamped tip_ct_msg;
+    tip_ct_msg.header.frame_id = "ct";
+    SimTruth truth;
+
+    const double period = 1.0 / rate;
+    const double total = scenario.totalDuration();
+    ROS_INFO("surgnav_sim_tracker: %zu bodies at %.1f Hz, seed %d, scenario %.1f s, %s", bodies.size(), rate, seed,
+             total, duration > 0.0 ? ("duration " + std::to_string(duration) + " s").c_str() : "looping");
+
+    int last_phase = -1;
+    long last_loop = -1;
+    ros::WallTime t0 = ros::WallTime::now();
+    long k0 = 0;  // sample index at t0 (pacing restarts after a long stall)
+    for (long k = 0; ros::ok(); ++k) {
+      const double elapsed = static_cast<double>(k) * period;  // scenario time since the start, s
+      if (duration > 0.0 && elapsed >= duration) break;
+      // Pace by absolute deadlines (no drift); after a stall of more than 0.2 s restart the pacing.
+      const ros::WallTime deadline = t0 + ros::WallDuration(static_cast<double>(k - k0) * period);
+      const ros::WallTime wall_now = ros::WallTime::now();
+      if (deadline > wall_now) {
+        (deadline - wall_now).sleep();
+      } else if ((wall_now - deadline).toSec() > 0.2) {
+        ROS_WARN_THROTTLE(5.0, "surgnav_sim_tracker: %.3f s behind schedule, restarting the pacing",
+                          (wall_now - deadline).toSec());
+        t0 = wall_now;
+        k0 = k;
+      }
+      const long loop = static_cast<long>(std::floor(elapsed / total));
+      const double ts = elapsed - static_cast<double>(loop) * total;
+      scenario.truth(ts, truth);
+      if (truth.phase != last_phase || loop != last_loop) {
+        phase_msg.data = scenario.phases()[truth.phase].name;
+        phase_pub.publish(phase_msg);
+        ROS_INFO("surgnav_sim_tracker: t = %.2f s: phase '%s'", ts, phase_msg.data.c_str());
+        last_phase = truth.phase;
+        last_loop = loop;
+      }
+      const ros::Time stamp = ros::Time::now();
+
+      for (auto& out : bodies) {
+        const SimPose& T_true = truth.pose(out->body);
+        out->truth_msg.header.stamp = stamp;
+        setPose(out->truth_msg.pose, T_true.R, T_true.t);
+        out->truth_pub.publish(out->truth_msg);
+        if (!truth.isVisible(out->body)) continue;
+
+        SimPose T = T_true;
+        Mat6 cov_message = out->message_cov;
+        if (out->markers) {
+          if (noise) T = out->markers->measure(T_true, rng);
+          const BodyErrorModel model =
+              out->isotropic_markers
+                  ? out->marker_model
+                  : markerBodyErrorModel(out->config.error_model.markers, out->config.error_model.marker_covariances,
+                                         T.R);
+          if (out->config.message_type == TrackerMessageType::PoseWithCovarianceStamped) {
+            cov_message = toMessageCovariance(T.R, model.covariance);
+          }
+        } else if (noise) {
+          Vec6 z;
+          for (int i = 0; i < 6; ++i) z(i) = normal(rng);
+          const Vec6 m = out->message_cov_sqrt * z;  // [dt; dtheta], tracker frame: T_true = (t + dt, Exp(dth) R)
+          T.t = T_true.t - m.head<3>();
+          T.R = expSO3(-m.tail<3>()) * T_true.R;
+        }
+        const double s = out->config.unit_scale;
+        const Vec3 t_msg = T.t / s;
+        switch (out->config.message_type) {
+          case TrackerMessageType::PoseStamped:
+            out->pose_msg.header.stamp = stamp;
+            setPose(out->pose_msg.pose, T.R, t_msg);
+            out->pub.publish(out->pose_msg);
+            break;
+          case TrackerMessageType::TransformStamped:
+            out->transform_msg.header.stamp = stamp;
+            setTransform(out->transform_msg.transform, T.R, t_msg);
+            out->pub.publish(out->transform_msg);
+            break;
+          case TrackerMessageType::PoseWithCovarianceStamped: {
+            out->pwc_msg.header.stamp = stamp;
+            setPose(out->pwc_msg.pose.pose, T.R, t_msg);
+            // In message units: the translation blocks scale by 1/s (the node multiplies back by s).
+            for (int i = 0; i < 6; ++i) {
+              for (int j = 0; j < 6; ++j) {
+                const double f = (i < 3 ? 1.0 / s : 1.0) * (j < 3 ? 1.0 / s : 1.0);
+                out->pwc_msg.pose.covariance[6 * i + j] = f * cov_message(i, j);
+              }
+            }
+            out->pub.publish(out->pwc_msg);
+            break;
+          }
+        }
+      }
+      tip_ct_msg.header.stamp = stamp;
+      tip_ct_msg.point.x = truth.tip_ct.x();
+      tip_ct_msg.point.y = truth.tip_ct.y();
+      tip_ct_msg.point.z = truth.tip_ct.z();
+      tip_ct_pub.publish(tip_ct_msg);
+    }
+
+    if (ros::ok()) {
+      phase_msg.data = "done";
+      phase_pub.publish(phase_msg);
+      ROS_INFO("surgnav_sim_tracker: duration %.1f s reached: done", duration);
+      ros::WallDuration(0.5).sleep();  // let the latched "done" reach the subscribers
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    ROS_FATAL("surgnav_sim_tracker: %s", e.what());
+    return 1;
+  }
+}
