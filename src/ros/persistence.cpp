@@ -7,9 +7,22 @@ namespace surgnav {
 std::string NavigationNode::storeStaticEdge(const std::string& parent, const std::string& child,
                                             const UncertainTransform& T, const std::optional<Vec6>& bounds,
                                             const CalibrationProvenance& provenance, bool store) {
-  const EdgeKind kind = graph_->edgeKind(child);
+  if (!graph_->hasFrame(parent)) {
+    throw UnknownFrameError("unknown parent frame '" + parent + "' (the parent of a new edge must exist)");
+  }
+  // A new child frame is created (edgeKind() throws for unknown frames).
+  const EdgeKind kind = graph_->hasFrame(child) ? graph_->edgeKind(child) : EdgeKind::None;
   if (kind == EdgeKind::Tracked) {
     throw TreeStructureError("'" + child + "' is a tracked body: its edge belongs to the tracker and cannot be set");
+  }
+  if (kind == EdgeKind::Static) {
+    // Replacing keeps the parent: moving an existing frame under another parent is a second parent.
+    for (const StaticEdgeInfo& e : graph_->staticEdges()) {
+      if (e.child == child && e.parent != parent) {
+        throw TreeStructureError("edge '" + parent + "' -> '" + child + "' would give '" + child +
+                                 "' a second parent (it already has '" + e.parent + "')");
+      }
+    }
   }
   StaticProvenance graph_provenance;
   graph_provenance.time = ros::Time::now().toSec();

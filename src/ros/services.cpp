@@ -249,7 +249,7 @@ bool NavigationNode::onSetTransform(SetTransform::Request& req, SetTransform::Re
     requireFrameName(req.parent_frame, "parent_frame");
     requireFrameName(req.child_frame, "child_frame");
     const std::string what = "set_transform '" + req.parent_frame + "' -> '" + req.child_frame + "'";
-    const ros_conv::RigidPose T = ros_conv::toRigid(req.transform, what, 1.0, 1e-6);
+    const ros_conv::RigidPose T = ros_conv::toRigid(req.transform, what, 1.0, 1e-3);  // SetTransform.srv: refused beyond 1e-3
     const Mat6 cov = ros_conv::toMat6(req.covariance);
     std::optional<Vec6> bounds;
     Vec6 b;
