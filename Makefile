@@ -10,7 +10,7 @@ DEVEL_DIR ?= $(if $(filter $(CURDIR)/build,$(BUILD_DIR)),$(CURDIR)/devel,$(BUILD
 JOBS ?= 2
 WERROR := $(if $(filter true,$(CI)),ON,OFF)
 
-.PHONY: test demo bench deps configure build clean
+.PHONY: test demo bench real-data deps configure build clean
 
 deps:
 	@bash scripts/install_deps.sh
@@ -28,6 +28,10 @@ test: build
 
 demo: build
 	@bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
+
+# The documented real-data run: PLUS landmark registration from a playback of the recording.
+real-data: build
+	@bash scripts/run_real_data.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)

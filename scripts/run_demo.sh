@@ -1,6 +1,25 @@
 #!/usr/bin/env bash
-# The main job of `make demo`.
-set -euo pipefail
+# The main job of `make demo`: a ROS master on a free port, the node and the simulated tracker
+# (launch/demo.launch), and the scripted session (scripts/demo_session.py). Everything started here is
+# stopped on exit; the exit status is the session's.
+set -uo pipefail
 build_dir=${1:-build}
 devel_dir=${2:-$build_dir/devel}
-"$devel_dir/lib/surgnav/surgnav_example"
+out="$build_dir/demo"
+mkdir -p "$out"
+set +u; source "$devel_dir/setup.bash"; set -u
+port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+export ROS_MASTER_URI="http://127.0.0.1:$port" ROS_HOSTNAME=127.0.0.1 ROS_LOG_DIR="$out/ros_log"
+calibration="$out/calibration.yaml"
+rm -f "$calibration" "$calibration.bak"
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done; sleep 1; for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null; done; }
+trap cleanup EXIT
+roscore -p "$port" > "$out/roscore.log" 2>&1 & pids+=($!)
+for _ in $(seq 50); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
+roslaunch surgnav demo.launch calibration_file:="$calibration" > "$out/launch.log" 2>&1 & pids+=($!)
+echo "surgnav demo: node + simulated tracker started (logs in $out); the session takes about two minutes"
+/usr/bin/python3 "$(dirname "$0")/demo_session.py" --out "$out"
+status=$?
+[ $status -eq 0 ] || { echo "--- launch log (tail)"; tail -30 "$out/launch.log"; }
+exit $status

@@ -1,0 +1,17 @@
+<!-- The demo scene: the navigation node beside the simulated tracker (used by `make demo`).
+     roslaunch surgnav demo.launch [calibration_file:=...] [rate:=60] [seed:=1] [rviz:=false] -->
+<launch>
+  <arg name="calibration_file" default="/tmp/surgnav_demo_calibration.yaml"/>
+  <arg name="rate" default="60"/>
+  <arg name="seed" default="1"/>
+  <arg name="rviz" default="false"/>
+  <include file="$(find surgnav)/launch/navigation.launch">
+    <arg name="calibration_file" value="$(arg calibration_file)"/>
+    <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="output" value="log"/>
+  </include>
+  <include file="$(find surgnav)/launch/sim.launch">
+    <arg name="rate" value="$(arg rate)"/>
+    <arg name="seed" value="$(arg seed)"/>
+  </include>
+</launch>

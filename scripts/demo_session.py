@@ -1,0 +1,237 @@
+#!/usr/bin/env python3
+"""A complete headless navigation session against surgnav_node and the simulated tracker.
+
+1. pivot-calibrate the pointer from its live stream (calibrate_pivot START / STOP_AND_SOLVE, store);
+2. collect each CT fiducial with the pointer tip (collect_point) and register CT to the patient reference
+   (register_points, store);
+3. navigate: print the pointer tip in CT with its 95 % bound and predicted error beside the true error;
+4. print a summary table and write a PNG of the true error and the predicted bound over time.
+
+Exit status 0 only if the whole workflow succeeded. Started by scripts/run_demo.sh (make demo).
+"""
+import argparse
+import math
+import os
+import sys
+import threading
+
+import rospy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Point, PointStamped, PoseArray
+from std_msgs.msg import String
+
+from surgnav.msg import ErrorBound
+from surgnav.srv import CalibratePivot, CalibratePivotRequest, CollectPoint, RegisterPoints
+
+NODE = "/surgnav"
+SIM = "/surgnav_sim_tracker"
+
+
+class Session:
+    def __init__(self, args):
+        self.args = args
+        self.lock = threading.Lock()
+        self.phase = ""
+        self.phase_event = threading.Condition(self.lock)
+        self.truth = {}  # stamp (ns) -> true tip in CT (m)
+        self.samples = []  # (t, true error, bound, rms, worst case) during navigation
+        self.navigating = False
+        self.valid_prev = None
+        self.loss_episodes = 0
+        self.invalid_messages = 0
+        self.diagnostics = {}
+        self.last_print = 0.0
+        self.t0 = None
+
+    @staticmethod
+    def key(stamp):
+        return int(round(stamp.to_nsec() / 1e4))  # 10 us bins
+
+    # ---- subscriptions
+    def on_phase(self, msg):
+        with self.lock:
+            self.phase = msg.data
+            self.phase_event.notify_all()
+
+    def on_truth(self, msg):
+        with self.lock:
+            self.truth[self.key(msg.header.stamp)] = (msg.point.x, msg.point.y, msg.point.z)
+            if len(self.truth) > 5000:
+                for k in sorted(self.truth)[:2500]:
+                    del self.truth[k]
+
+    def on_diagnostics(self, msg):
+        for s in msg.status:
+            if s.name.startswith("surgnav: "):
+                self.diagnostics[s.name[9:]] = {kv.key: kv.value for kv in s.values}
+
+    def on_bound(self, msg):
+        if msg.name != "pointer_tip_in_ct" or not self.navigating:
+            return
+        with self.lock:
+            if self.valid_prev is True and not msg.valid:
+                self.loss_episodes += 1
+            self.valid_prev = msg.valid
+            if not msg.valid:
+                self.invalid_messages += 1
+                return
+            # The node's stamps pass through double seconds (about 0.2 us resolution): match within 10 us.
+            k = self.key(msg.header.stamp)
+            truth = self.truth.get(k, self.truth.get(k - 1, self.truth.get(k + 1)))
+        if truth is None:
+            return
+        err = math.sqrt((msg.point.x - truth[0]) ** 2 + (msg.point.y - truth[1]) ** 2 + (msg.point.z - truth[2]) ** 2)
+        t = msg.header.stamp.to_sec()
+        if self.t0 is None:
+            self.t0 = t
+        self.samples.append((t - self.t0, err, msg.bound, msg.rms, msg.worst_case))
+        if t - self.last_print >= 0.5:
+            self.last_print = t
+            print("  t=%5.1f s  tip in ct (%7.2f %7.2f %7.2f) mm   95%% bound %5.2f mm   predicted rms %5.2f mm   "
+                  "true error %5.2f mm %s" % (t - self.t0, 1e3 * msg.point.x, 1e3 * msg.point.y, 1e3 * msg.point.z,
+                                              1e3 * msg.bound, 1e3 * msg.rms, 1e3 * err,
+                                              "" if err <= msg.bound else "(outside)"), flush=True)
+
+    # ---- sequencing
+    def wait_phase(self, predicate, timeout):
+        deadline = rospy.get_time() + timeout
+        with self.lock:
+            while not predicate(self.phase):
+                remaining = deadline - rospy.get_time()
+                if remaining <= 0 or rospy.is_shutdown():
+                    raise RuntimeError("timed out waiting for the simulator phase (now '%s')" % self.phase)
+                self.phase_event.wait(min(remaining, 0.2))
+            return self.phase
+
+
+def fail(msg):
+    print("DEMO FAILED: " + msg, flush=True)
+    sys.exit(1)
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", default="build/demo")
+    parser.add_argument("--navigate", type=float, default=40.0, help="s of navigation to record")
+    args = parser.parse_args(rospy.myargv()[1:])
+    os.makedirs(args.out, exist_ok=True)
+    rospy.init_node("surgnav_demo", disable_signals=True)
+    s = Session(args)
+    rospy.Subscriber(SIM + "/phase", String, s.on_phase)
+    rospy.Subscriber(SIM + "/ground_truth/pointer_tip_in_ct", PointStamped, s.on_truth, queue_size=1000)
+    rospy.Subscriber(NODE + "/error_bounds", ErrorBound, s.on_bound, queue_size=1000)
+    rospy.Subscriber("/diagnostics", DiagnosticArray, s.on_diagnostics)
+    for name in ("calibrate_pivot", "collect_point", "register_points"):
+        rospy.wait_for_service(NODE + "/" + name, timeout=30)
+    pivot = rospy.ServiceProxy(NODE + "/calibrate_pivot", CalibratePivot)
+    collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
+    register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
+    fiducials_ct = rospy.wait_for_message(SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
+
+    # 1. Pivot calibration from the live stream.
+    print("== 1. pivot calibration: waiting for the pointer to pivot in the divot", flush=True)
+    s.wait_phase(lambda p: p == "pivot", 60)
+    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.START)
+    if not r.success:
+        fail("calibrate_pivot START: " + r.message)
+    s.wait_phase(lambda p: p not in ("pivot", "start"), 60)
+    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.STOP_AND_SOLVE,
+              reject_outliers=True, store=True)
+    if not r.success:
+        fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
+    pivot_result = r
+    print("   " + r.message, flush=True)
+
+    # 2. Fiducials collected with the pointer, then registration of CT to the patient reference.
+    print("== 2. registration: collecting %d fiducials with the pointer" % len(fiducials_ct.poses), flush=True)
+    collected, fre_result = [], None
+    for k in range(len(fiducials_ct.poses)):
+        s.wait_phase(lambda p, k=k: p == "fiducial %d" % k, 30)
+        r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=1.5, max_motion=2e-3, timeout=2.8)
+        if not r.success:
+            fail("collect_point for fiducial %d: %s" % (k, r.message))
+        collected.append(r.point.point)
+        print("   fiducial %d: (%.2f, %.2f, %.2f) mm in patient_ref, %d samples, rms %.2f mm" % (
+            k, 1e3 * r.point.point.x, 1e3 * r.point.point.y, 1e3 * r.point.point.z, r.samples, 1e3 * r.rms), flush=True)
+    moving = [Point(p.position.x, p.position.y, p.position.z) for p in fiducials_ct.poses]
+    centroid = Point(*[sum(getattr(p, a) for p in moving) / len(moving) for a in "xyz"])
+    r = register(fixed_frame="patient_ref", moving_frame="ct", fixed_points=collected, moving_points=moving,
+                 fle_rms=0.0, targets=[centroid], store=True)
+    if not r.success:
+        fail("register_points: " + r.message)
+    fre_result = r
+    print("   " + r.message, flush=True)
+    print("   predicted TRE at the fiducial centroid: %.2f mm RMS" % (1e3 * r.tre_rms[0]), flush=True)
+
+    # 3. Navigation.
+    print("== 3. navigation: pointer tip in CT (%.0f s)" % args.navigate, flush=True)
+    s.wait_phase(lambda p: p == "trace", 60)
+    s.navigating = True
+    deadline = rospy.get_time() + args.navigate
+    while rospy.get_time() < deadline and not rospy.is_shutdown():
+        rospy.sleep(0.1)
+    s.navigating = False
+
+    # 4. Summary.
+    n = len(s.samples)
+    if n < 100:
+        fail("only %d navigation samples matched with the ground truth" % n)
+    inside = sum(1 for x in s.samples if x[1] <= x[2]) / n
+    true_rms = math.sqrt(sum(x[1] ** 2 for x in s.samples) / n)
+    pred_rms = math.sqrt(sum(x[3] ** 2 for x in s.samples) / n)
+    diag = s.diagnostics.get("pointer", {})
+    rejected = sum(int(v) for k, v in diag.items() if k.startswith("rejected") and v.isdigit())
+    rows = [
+        ("pivot residual (RMS tip distance)", "%.3f mm" % (1e3 * pivot_result.residual_rms)),
+        ("pivot poses used / rejected", "%d / %d" % (pivot_result.poses_used, pivot_result.poses_rejected)),
+        ("pivot angular spread", "%.1f deg" % math.degrees(pivot_result.angular_spread)),
+        ("FRE (RMS over %d fiducials)" % len(collected), "%.3f mm" % (1e3 * fre_result.fre_rms)),
+        ("FLE used (%s)" % ("estimated from FRE"), "%.3f mm" % (1e3 * fre_result.fle_rms_used)),
+        ("predicted TRE at fiducial centroid", "%.3f mm" % (1e3 * fre_result.tre_rms[0])),
+        ("predicted tip error (RMS of rms)", "%.3f mm" % (1e3 * pred_rms)),
+        ("actual tip error (RMS)", "%.3f mm" % (1e3 * true_rms)),
+        ("true error inside 95 % bound", "%.1f %% of %d samples" % (100 * inside, n)),
+        ("invalid ErrorBound messages", "%d" % s.invalid_messages),
+        ("tracking-loss episodes", "%d" % s.loss_episodes),
+        ("pointer messages received / rejected", "%s / %d" % (diag.get("received", "?"), rejected)),
+    ]
+    print("== summary", flush=True)
+    width = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print("  %-*s  %s" % (width, k, v), flush=True)
+    write_plot(s.samples, os.path.join(args.out, "demo_tip_error.png"))
+    if inside < 0.5:
+        fail("the true error left the 95 %% bound in %.0f %% of samples: the error model is not credible" %
+             (100 * (1 - inside)))
+    print("DEMO OK", flush=True)
+    return 0
+
+
+def write_plot(samples, path):
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("(python3-matplotlib missing: no plot)")
+        return
+    t = [x[0] for x in samples]
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, [1e3 * x[1] for x in samples], lw=0.8, label="true tip error")
+    ax.plot(t, [1e3 * x[2] for x in samples], lw=1.2, label="95 % bound")
+    ax.plot(t, [1e3 * x[3] for x in samples], lw=1.0, ls="--", label="predicted RMS error")
+    ax.set_xlabel("navigation time (s)")
+    ax.set_ylabel("mm")
+    ax.set_title("surgnav demo: pointer tip in CT")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print("plot: " + path, flush=True)
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except Exception as e:  # a demo failure is reported, never a traceback alone
+        fail(str(e))
