@@ -5,8 +5,11 @@
 
 int main(int argc, char** argv) {
   ros::init(argc, argv, "surgnav");
+  // Outside the try: destroying the last NodeHandle shuts ROS (and rosconsole) down, which silenced the
+  // ROS_FATAL below when initialize() threw.
+  ros::NodeHandle nh, pnh("~");
   try {
-    surgnav::NavigationNode node{ros::NodeHandle(), ros::NodeHandle("~")};
+    surgnav::NavigationNode node{nh, pnh};
     node.initialize();
     ros::AsyncSpinner spinner(4);  // tracker input keeps flowing while a service waits or saves
     spinner.start();
