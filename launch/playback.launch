@@ -11,6 +11,8 @@
   <arg name="start_delay" default="1.0" doc="s of wall time before playing, so the node is subscribed"/>
   <arg name="required" default="false" doc="true: end the launch when the bag has played"/>
 
+  <arg name="loop_flag" value="$(eval '--loop' if arg('loop') else '')"/>
+
   <param name="use_sim_time" value="true"/>
   <include file="$(find surgnav)/launch/navigation.launch">
     <arg name="scene" value="$(arg scene)"/>
@@ -18,5 +20,5 @@
     <arg name="node_name" value="$(arg node_name)"/>
   </include>
   <node pkg="rosbag" type="play" name="playback" required="$(arg required)" output="screen"
-        args="--clock --rate=$(arg rate) --delay=$(arg start_delay) $(eval '--loop' if arg('loop') else '') $(arg bag)"/>
+        args="--clock --rate=$(arg rate) --delay=$(arg start_delay) $(arg loop_flag) $(arg bag)"/>
 </launch>

@@ -3,8 +3,8 @@
 # (launch/demo.launch), and the scripted session (scripts/demo_session.py). Everything started here is
 # stopped on exit; the exit status is the session's.
 set -uo pipefail
-build_dir=${1:-build}
-devel_dir=${2:-$build_dir/devel}
+build_dir=$(realpath -m "${1:-build}")
+devel_dir=$(realpath -m "${2:-$build_dir/devel}")
 out="$build_dir/demo"
 mkdir -p "$out"
 set +u; source "$devel_dir/setup.bash"; set -u

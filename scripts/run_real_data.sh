@@ -3,8 +3,8 @@
 # use_sim_time into surgnav_node (config/plus_scene.yaml), and registers the phantom's landmarks with points
 # the node collects from the stylus stream. Everything started here is stopped on exit.
 set -uo pipefail
-build_dir=${1:-build}
-devel_dir=${2:-$build_dir/devel}
+build_dir=$(realpath -m "${1:-build}")
+devel_dir=$(realpath -m "${2:-$build_dir/devel}")
 data=${SURGNAV_DATA:-$(cd "$(dirname "$0")/.." && pwd)/../shared/data/real}
 out="$build_dir/real_data"
 mkdir -p "$out"
