@@ -1,5 +1,6 @@
 #include "surgnav/core/error_bounds.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -57,11 +58,83 @@ double chi2inv3Uncached(double confidence) {
 
 double rmsError(const Mat3& Sigma) { return std::sqrt(std::max(Sigma.trace(), 0.0)); }
 
+namespace {
+// Largest eigenvalue of the symmetric part of a 3x3 matrix: the same arithmetic as Eigen's
+// SelfAdjointEigenSolver<Matrix3d>::computeDirect(S, EigenvaluesOnly) followed by maxCoeff() (shift by the mean,
+// scale by the largest |coefficient|, closed-form roots of the characteristic cubic), so the figures are
+// bit-for-bit those of the solver when its closed form is accurate, plus a refinement where it is not (below).
+double largestEigenvalue(const Mat3& S) {
+  // The lower triangle of 0.5 (S + S^T), shifted.
+  double m00 = S(0, 0), m11 = S(1, 1), m22 = S(2, 2);
+  double m10 = 0.5 * (S(1, 0) + S(0, 1)), m20 = 0.5 * (S(2, 0) + S(0, 2)), m21 = 0.5 * (S(2, 1) + S(1, 2));
+  m00 = 0.5 * (m00 + m00);
+  m11 = 0.5 * (m11 + m11);
+  m22 = 0.5 * (m22 + m22);
+  const double shift = (m00 + m11 + m22) / 3.0;
+  m00 -= shift;
+  m11 -= shift;
+  m22 -= shift;
+  const double scale = std::max({std::abs(m00), std::abs(m10), std::abs(m20), std::abs(m10), std::abs(m11),
+                                 std::abs(m21), std::abs(m20), std::abs(m21), std::abs(m22)});
+  if (scale > 0) {
+    m00 /= scale;
+    m11 /= scale;
+    m22 /= scale;
+    m10 /= scale;
+    m20 /= scale;
+    m21 /= scale;
+  }
+  const double s_inv3 = 1.0 / 3.0;
+  const double s_sqrt3 = std::sqrt(3.0);
+  const double c0 = m00 * m11 * m22 + 2.0 * m10 * m20 * m21 - m00 * m21 * m21 - m11 * m20 * m20 - m22 * m10 * m10;
+  const double c1 = m00 * m11 - m10 * m10 + m00 * m22 - m20 * m20 + m11 * m22 - m21 * m21;
+  const double c2 = m00 + m11 + m22;
+  const double c2_over_3 = c2 * s_inv3;
+  double a_over_3 = (c2 * c2_over_3 - c1) * s_inv3;
+  a_over_3 = std::max(a_over_3, 0.0);
+  const double half_b = 0.5 * (c0 + c2_over_3 * (2.0 * c2_over_3 * c2_over_3 - c1));
+  double q = a_over_3 * a_over_3 * a_over_3 - half_b * half_b;
+  q = std::max(q, 0.0);
+  const double rho = std::sqrt(a_over_3);
+  const double theta = std::atan2(std::sqrt(q), half_b) * s_inv3;
+  const double cos_theta = std::cos(theta);
+  const double sin_theta = std::sin(theta);
+  double r0 = c2_over_3 - rho * (cos_theta + s_sqrt3 * sin_theta);
+  double r1 = c2_over_3 - rho * (cos_theta - s_sqrt3 * sin_theta);
+  double r2 = c2_over_3 + 2.0 * rho * cos_theta;
+  // The closed form is accurate to ~eps * spread for the largest root unless the two largest (nearly)
+  // coincide (theta -> pi/3), where the cancellation in q costs up to sqrt(eps) (1e-8 relative, in Eigen too).
+  // There (the top pair closer than the bottom pair) the smallest root is well separated: take its eigenvector
+  // n from two rows of (K - r0 I), and the largest eigenvalue as that of K restricted to the plane normal to n
+  // (2x2, stable formula). The error of n enters only to second order, so the result is accurate to ~eps.
+  if (scale > 0 && r2 - r1 < r1 - r0) {
+    const Vec3 row0(m00 - r0, m10, m20), row1(m10, m11 - r0, m21), row2(m20, m21, m22 - r0);
+    const Vec3 c01 = row0.cross(row1), c02 = row0.cross(row2), c12 = row1.cross(row2);
+    const double n01 = c01.squaredNorm(), n02 = c02.squaredNorm(), n12 = c12.squaredNorm();
+    const Vec3 n = (n01 >= n02 && n01 >= n12) ? Vec3(c01 / std::sqrt(n01))
+                   : (n02 >= n12)             ? Vec3(c02 / std::sqrt(n02))
+                                              : Vec3(c12 / std::sqrt(n12));
+    // An orthonormal basis (e1, e2) of the plane normal to n.
+    const Vec3 a = (std::abs(n.x()) < 0.6) ? Vec3::UnitX() : Vec3::UnitY();
+    const Vec3 e1 = (a - a.dot(n) * n).normalized();
+    const Vec3 e2 = n.cross(e1);
+    Mat3 K;
+    K << m00, m10, m20, m10, m11, m21, m20, m21, m22;
+    const Vec3 Ke1 = K * e1, Ke2 = K * e2;
+    const double b11 = e1.dot(Ke1), b22 = e2.dot(Ke2), b12 = 0.5 * (e1.dot(Ke2) + e2.dot(Ke1));
+    const double top = 0.5 * (b11 + b22) + std::hypot(0.5 * (b11 - b22), b12);
+    return top * scale + shift;
+  }
+  r0 = r0 * scale + shift;
+  r1 = r1 * scale + shift;
+  r2 = r2 * scale + shift;
+  return std::max({r0, r1, r2});
+}
+}  // namespace
+
 double confidenceBound(const Mat3& Sigma, double confidence) {
   const double q = chi2inv3(confidence);
-  Eigen::SelfAdjointEigenSolver<Mat3> eig;
-  eig.computeDirect(0.5 * (Sigma + Sigma.transpose()), Eigen::EigenvaluesOnly);
-  return std::sqrt(q * std::max(eig.eigenvalues().maxCoeff(), 0.0));
+  return std::sqrt(q * std::max(largestEigenvalue(Sigma), 0.0));
 }
 
 ErrorFigures errorFigures(const Mat3& Sigma, const Vec3& worst_case_axes, double confidence) {
@@ -76,11 +149,40 @@ ErrorFigures errorFigures(const Mat3& Sigma, const Vec3& worst_case_axes, double
 PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, const Vec3& q_source,
                                   double confidence) {
   if (!q_source.allFinite()) throw InvalidInputError("query point contains NaN or Inf");
+  // One pass over the transform: the same quantities as transformPoint(q, 0), orientationCovariance() and
+  // orientationWorstCaseAxes(), sharing W = R M of every error source between the point and the orientation.
+  const Mat3& R = T_target_source.rotation();
+  const Mat6& S = T_target_source.covariance();
   PointErrorReport r;
-  r.point = T_target_source.transformPoint(q_source, Mat3::Zero());
+  r.point.position = R * q_source + T_target_source.translation();
+  // Point covariance R (skew(q) S_aa skew(q)^T - skew(q) S_ae - S_ea skew(q)^T + S_ee) R^T: with
+  // K = [-skew(q) I], K S K^T = S_ee - skew(q) S_ae - (skew(q) S_ae)^T + skew(q) (skew(q) S_aa)^T.
+  const Mat3 S_aa = S.topLeftCorner<3, 3>();
+  const Mat3 S_ae = S.topRightCorner<3, 3>();
+  Mat3 QA, QE;  // skew(q) S_aa, skew(q) S_ae
+  for (int c = 0; c < 3; ++c) {
+    QA.col(c) = q_source.cross(S_aa.col(c));
+    QE.col(c) = q_source.cross(S_ae.col(c));
+  }
+  Mat3 QAQ;  // skew(q) (skew(q) S_aa)^T
+  for (int c = 0; c < 3; ++c) QAQ.col(c) = q_source.cross(QA.row(c).transpose());
+  const Mat3 K = S.bottomRightCorner<3, 3>() - QE - QE.transpose() + QAQ;
+  const Mat3 RK = R * K;
+  r.point.covariance.noalias() = RK * R.transpose();
+  const Mat3 RA = R * S_aa;
+  const Mat3 orientation_cov = RA * R.transpose();
+  Vec3 orientation_axes = Vec3::Zero();
+  for (const ErrorSource& s : T_target_source.errorSources()) {
+    const Mat3 W = R * s.M;
+    const Vec3 v = R * (s.u - q_source);
+    Mat3 VW;
+    for (int c = 0; c < 3; ++c) VW.col(c) = v.cross(W.col(c));
+    const Vec3 rot = W.cwiseAbs() * s.bound.tail<3>();
+    r.point.worst_case_axes += W.cwiseAbs() * s.bound.head<3>() + VW.cwiseAbs() * s.bound.tail<3>();
+    orientation_axes += rot;
+  }
   r.position = errorFigures(r.point.covariance, r.point.worst_case_axes, confidence);
-  r.orientation = errorFigures(T_target_source.orientationCovariance(),
-                               T_target_source.orientationWorstCaseAxes(), confidence);
+  r.orientation = errorFigures(orientation_cov, orientation_axes, confidence);
   return r;
 }
 

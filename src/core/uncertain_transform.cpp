@@ -28,35 +28,80 @@ Mat6 messageFromInternalJacobian(const Mat3& R) {
 }
 
 namespace {
-// Ad(R, t) * X without forming Ad: [R X_top; skew(t) R X_top + R X_bottom] (about half the flops of 6x6).
-template <int Cols>
-Eigen::Matrix<double, 6, Cols> adjointTimes(const Mat3& R, const Vec3& t, const Eigen::Matrix<double, 6, Cols>& X) {
-  Eigen::Matrix<double, 6, Cols> Y;
-  Y.template topRows<3>().noalias() = R * X.template topRows<3>();
-  Y.template bottomRows<3>().noalias() = R * X.template bottomRows<3>();
-  for (int c = 0; c < Cols; ++c) Y.template block<3, 1>(3, c) += t.cross(Y.template block<3, 1>(0, c));
+// R X R^T for a 3x3 X.
+inline Mat3 rotateBlock(const Mat3& R, const Mat3& X) {
+  const Mat3 RX = R * X;
+  return RX * R.transpose();
+}
+// skew(t) X: the cross product of t with every column of X.
+inline Mat3 crossColumns(const Vec3& t, const Mat3& X) {
+  Mat3 Y;
+  for (int c = 0; c < 3; ++c) Y.col(c) = t.cross(X.col(c));
   return Y;
 }
 
-// Ad Sigma Ad^T for a symmetric Sigma, as two structured products.
+// Ad Sigma Ad^T for a symmetric Sigma = [A B; B^T C] (eta = [alpha; eps]) and Ad = [R 0; skew(t) R  R], by
+// blocks: Ad = L D with D = diag(R, R), L = [I 0; skew(t) I]. With A' = R A R^T, B' = R B R^T, C' = R C R^T
+// and E = skew(t) A' + B'^T:
+//   Ad Sigma Ad^T = [A'  E^T; E  C' + skew(t) B' + E skew(t)^T]   (the bottom-right block symmetrised).
 Mat6 adjointSandwich(const Mat3& R, const Vec3& t, const Mat6& Sigma) {
-  const Mat6 AS = adjointTimes<6>(R, t, Sigma);
-  const Mat6 ASAt = adjointTimes<6>(R, t, Mat6(AS.transpose()));
-  return 0.5 * (ASAt + ASAt.transpose());
+  const Mat3 A = rotateBlock(R, Sigma.topLeftCorner<3, 3>());
+  const Mat3 B = rotateBlock(R, Sigma.topRightCorner<3, 3>());
+  const Mat3 C = rotateBlock(R, Sigma.bottomRightCorner<3, 3>());
+  const Mat3 E = crossColumns(t, A) + B.transpose();
+  // E skew(t)^T = (skew(t) E^T)^T: row i is t x (row i of E).
+  const Mat3 F = crossColumns(t, B) + crossColumns(t, Mat3(E.transpose())).transpose();
+  Mat6 out;
+  for (int c = 0; c < 3; ++c) {
+    for (int r = 0; r < 3; ++r) {
+      out(r, c) = (r == c) ? A(r, c) : 0.5 * (A(r, c) + A(c, r));
+      out(3 + r, c) = E(r, c);
+      out(r, 3 + c) = E(c, r);
+      out(3 + r, 3 + c) = (r == c) ? C(r, c) + F(r, c) : 0.5 * ((C(r, c) + F(r, c)) + (C(c, r) + F(c, r)));
+    }
+  }
+  return out;
 }
 
-// eta = P^-1 m, P^-1 = [0 R^T; R^T 0].
-Mat6 internalFromMessageJacobian(const Mat3& R) { return messageFromInternalJacobian(R.transpose()); }
+// The source of an edge measured in the message convention: J = P^-1 = [0 R^T; R^T 0].
+inline void edgeSource(ErrorSource& s, const Mat3& R, const Vec6& bound) {
+  s.M = R.transpose();
+  s.u.setZero();
+  s.bound = bound;
+}
+
+// J' = sign * Ad(R, t) J for J = [0 M; M skew(u) M]: M' = sign * R M, u' = R u + t.
+inline void adjointSource(ErrorSource& out, const ErrorSource& in, const Mat3& R, const Vec3& t, double sign) {
+  out.M.noalias() = R * in.M;
+  if (sign < 0.0) out.M = -out.M;
+  out.u.noalias() = R * in.u;
+  out.u += t;
+  out.bound = in.bound;
+}
 }  // namespace
 
+Mat6 ErrorSource::jacobian() const {
+  Mat6 J;
+  J.topLeftCorner<3, 3>().setZero();
+  J.topRightCorner<3, 3>() = M;
+  J.bottomLeftCorner<3, 3>() = M;
+  J.bottomRightCorner<3, 3>() = skew(u) * M;
+  return J;
+}
+
+// m = [dt; dtheta], eta = [alpha; eps]: the message covariance [Ctt Ctr; Crt Crr] is, internally,
+// [R^T Crr R, R^T Crt R; R^T Ctr R, R^T Ctt R] (P^-1 C P^-T with P^-1 = [0 R^T; R^T 0], by blocks).
 Mat6 toMessageCovariance(const Mat3& R, const Mat6& cov_internal) {
-  const Mat6 P = messageFromInternalJacobian(R);
-  return P * cov_internal * P.transpose();
+  Mat6 m;
+  m.topLeftCorner<3, 3>() = rotateBlock(R, cov_internal.bottomRightCorner<3, 3>());
+  m.topRightCorner<3, 3>() = rotateBlock(R, cov_internal.bottomLeftCorner<3, 3>());
+  m.bottomLeftCorner<3, 3>() = rotateBlock(R, cov_internal.topRightCorner<3, 3>());
+  m.bottomRightCorner<3, 3>() = rotateBlock(R, cov_internal.topLeftCorner<3, 3>());
+  return m;
 }
 
 Mat6 fromMessageCovariance(const Mat3& R, const Mat6& cov_message) {
-  const Mat6 Pinv = internalFromMessageJacobian(R);
-  return Pinv * cov_message * Pinv.transpose();
+  return toMessageCovariance(R.transpose(), cov_message);
 }
 
 void checkCovariance(const Eigen::Ref<const Eigen::MatrixXd>& C, const std::string& what) {
@@ -88,10 +133,6 @@ UncertainTransform::UncertainTransform(const Mat3& R, const Vec3& t)
   checkFinite(t, "transform translation");
 }
 
-UncertainTransform::UncertainTransform(const Mat3& R, const Vec3& t, const Mat6& cov,
-                                       std::vector<ErrorSource> sources)
-    : R_(R), t_(t), cov_(cov), sources_(std::move(sources)) {}
-
 UncertainTransform UncertainTransform::fromMessage(const Mat3& R, const Vec3& t, const Mat6& cov_message,
                                                    const std::optional<Vec6>& bounds, double bound_sigmas) {
   checkRotation(R, "transform rotation");
@@ -121,11 +162,14 @@ UncertainTransform UncertainTransform::fromMessageUnchecked(const Mat3& R, const
   } else {
     b = bound_sigmas * cov_message.diagonal().cwiseMax(0.0).cwiseSqrt();
   }
-  std::vector<ErrorSource> sources;
+  UncertainTransform T{Uninitialized{}};
+  T.R_ = R;
+  T.t_ = t;
+  T.cov_ = fromMessageCovariance(R, cov_message);
   if (!cov_message.isZero(0.0) || !b.isZero(0.0)) {
-    sources.push_back(ErrorSource{internalFromMessageJacobian(R), b});
+    edgeSource(*T.sources_.resize(1), R, b);
   }
-  return UncertainTransform(R, t, fromMessageCovariance(R, cov_message), std::move(sources));
+  return T;
 }
 
 UncertainTransform UncertainTransform::fromInternal(const Mat3& R, const Vec3& t, const Mat6& cov_internal,
@@ -147,26 +191,71 @@ Mat6 UncertainTransform::messageCovariance() const { return toMessageCovariance(
 
 UncertainTransform UncertainTransform::operator*(const UncertainTransform& T_b_c) const {
   // eta_ac = Ad(T_bc^-1) eta_ab + eta_bc
+  UncertainTransform out{Uninitialized{}};
+  out.R_.noalias() = R_ * T_b_c.R_;
+  out.t_.noalias() = R_ * T_b_c.t_;
+  out.t_ += t_;
+  const std::size_t n = sources_.size(), m = T_b_c.sources_.size();
+  if (n == 0) {
+    // No source means an exactly zero covariance (every covariance enters with its edge's source).
+    out.cov_ = T_b_c.cov_;
+    out.sources_ = T_b_c.sources_;
+    return out;
+  }
   const Mat3 R_cb = T_b_c.R_.transpose();
-  const Vec3 t_cb = -R_cb * T_b_c.t_;
-  std::vector<ErrorSource> sources;
-  sources.reserve(sources_.size() + T_b_c.sources_.size());
-  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{adjointTimes<6>(R_cb, t_cb, s.J), s.bound});
-  sources.insert(sources.end(), T_b_c.sources_.begin(), T_b_c.sources_.end());
-  return UncertainTransform(R_ * T_b_c.R_, R_ * T_b_c.t_ + t_, adjointSandwich(R_cb, t_cb, cov_) + T_b_c.cov_,
-                            std::move(sources));
+  const Vec3 t_cb = -(R_cb * T_b_c.t_);
+  out.cov_ = adjointSandwich(R_cb, t_cb, cov_);
+  if (m != 0) out.cov_ += T_b_c.cov_;
+  ErrorSource* d = out.sources_.resize(n + m);
+  const ErrorSource* s = sources_.data();
+  for (std::size_t k = 0; k < n; ++k) adjointSource(d[k], s[k], R_cb, t_cb, 1.0);
+  std::copy(T_b_c.sources_.begin(), T_b_c.sources_.end(), d + n);
+  return out;
 }
 
 UncertainTransform UncertainTransform::inverse() const {
   // eta_ba = -Ad(T_ab) eta_ab
-  std::vector<ErrorSource> sources;
-  sources.reserve(sources_.size());
-  for (const ErrorSource& s : sources_) sources.push_back(ErrorSource{-adjointTimes<6>(R_, t_, s.J), s.bound});
-  return UncertainTransform(R_.transpose(), -R_.transpose() * t_, adjointSandwich(R_, t_, cov_), std::move(sources));
+  UncertainTransform out{Uninitialized{}};
+  out.R_ = R_.transpose();
+  out.t_.noalias() = -(out.R_ * t_);
+  const std::size_t n = sources_.size();
+  if (n == 0) {
+    out.cov_.setZero();
+    return out;
+  }
+  out.cov_ = adjointSandwich(R_, t_, cov_);
+  ErrorSource* d = out.sources_.resize(n);
+  const ErrorSource* s = sources_.data();
+  for (std::size_t k = 0; k < n; ++k) adjointSource(d[k], s[k], R_, t_, -1.0);
+  return out;
+}
+
+UncertainTransform UncertainTransform::inverseTimes(const UncertainTransform& T_a_c) const {
+  // T_b_c = T_a_b^-1 T_a_c: eta_bc = -Ad(T_cb) eta_ab + eta_ac, T_cb = T_b_c^-1 = [R_ac^T R_ab, R_ac^T (t_ab - t_ac)].
+  UncertainTransform out{Uninitialized{}};
+  const Mat3 R_ba = R_.transpose();
+  out.R_.noalias() = R_ba * T_a_c.R_;
+  out.t_.noalias() = R_ba * (T_a_c.t_ - t_);
+  const std::size_t n = sources_.size(), m = T_a_c.sources_.size();
+  if (n == 0) {
+    out.cov_ = T_a_c.cov_;
+    out.sources_ = T_a_c.sources_;
+    return out;
+  }
+  const Mat3 R_ca = T_a_c.R_.transpose();
+  const Mat3 R_cb = R_ca * R_;
+  const Vec3 t_cb = R_ca * (t_ - T_a_c.t_);
+  out.cov_ = adjointSandwich(R_cb, t_cb, cov_);
+  if (m != 0) out.cov_ += T_a_c.cov_;
+  ErrorSource* d = out.sources_.resize(n + m);
+  const ErrorSource* s = sources_.data();
+  for (std::size_t k = 0; k < n; ++k) adjointSource(d[k], s[k], R_cb, t_cb, -1.0);
+  std::copy(T_a_c.sources_.begin(), T_a_c.sources_.end(), d + n);
+  return out;
 }
 
 UncertainTransform between(const UncertainTransform& T_w_a, const UncertainTransform& T_w_b) {
-  return T_w_a.inverse() * T_w_b;
+  return T_w_a.inverseTimes(T_w_b);
 }
 
 Mat36 UncertainTransform::pointJacobian(const Vec3& q_b) const {
@@ -181,7 +270,12 @@ UncertainPoint UncertainTransform::transformPoint(const Vec3& q_b, const Mat3& S
   p.position = R_ * q_b + t_;
   const Mat36 J = pointJacobian(q_b);
   p.covariance = J * cov_ * J.transpose() + R_ * Sigma_q_b * R_.transpose();
-  for (const ErrorSource& s : sources_) p.worst_case_axes += (J * s.J).cwiseAbs() * s.bound;
+  // J_point J_source = R [M, skew(u - q) M] = [W, skew(R (u - q)) W] with W = R M.
+  for (const ErrorSource& s : sources_) {
+    const Mat3 W = R_ * s.M;
+    const Vec3 v = R_ * (s.u - q_b);
+    p.worst_case_axes += W.cwiseAbs() * s.bound.head<3>() + crossColumns(v, W).cwiseAbs() * s.bound.tail<3>();
+  }
   return p;
 }
 
@@ -192,7 +286,8 @@ Mat3 UncertainTransform::orientationCovariance() const {
 
 Vec3 UncertainTransform::orientationWorstCaseAxes() const {
   Vec3 c = Vec3::Zero();
-  for (const ErrorSource& s : sources_) c += (R_ * s.J.topRows<3>()).cwiseAbs() * s.bound;
+  // R [0 M]: only the dtheta columns contribute.
+  for (const ErrorSource& s : sources_) c += (R_ * s.M).cwiseAbs() * s.bound.tail<3>();
   return c;
 }
 

@@ -18,6 +18,8 @@
 // Edges are treated as independent (the default model of the conventions).
 #pragma once
 
+#include <algorithm>
+#include <cstddef>
 #include <optional>
 #include <vector>
 
@@ -29,9 +31,109 @@ namespace surgnav {
 constexpr double kDefaultBoundSigmas = 3.0;
 
 /// One bounded error source of a transform: eta = sum over sources of J * m_source, |m_source_i| <= bound_i.
+///
+/// J = d(eta of this transform) / d(m of the source edge), m in the source's message convention, always has the
+/// block form J = [0  M; M  skew(u) M] (rows eta = [alpha; eps], columns m = [dt; dtheta]): an edge's own source
+/// is P^-1 = [0 R^T; R^T 0] (M = R^T, u = 0), and the adjoint of any transform maps that form onto itself
+/// (Ad(R, t) J has M' = R M, u' = R u + t; an inverse negates M). So a source is stored as (M, u): 12 numbers
+/// instead of 36, and propagating it through a composition costs a 3x3 product instead of a 6x6 one.
 struct ErrorSource {
-  Mat6 J;      ///< d(eta of this transform) / d(m of the source edge), m in the source's message convention.
+  Mat3 M;      ///< the dtheta -> alpha and dt -> eps block of J
+  Vec3 u;      ///< the lever of the dtheta -> eps block, skew(u) M
   Vec6 bound;  ///< per-component bound on the source's m = [dt (m); dtheta (rad)].
+
+  /// The full 6x6 Jacobian J = [0 M; M skew(u) M].
+  Mat6 jacobian() const;
+};
+
+/// The error sources of a transform: a vector with room for kInline sources in place (no heap allocation
+/// for chains of up to kInline bounded edges; longer chains spill to the heap).
+class ErrorSourceList {
+ public:
+  static constexpr std::size_t kInline = 8;
+  using value_type = ErrorSource;
+  using const_iterator = const ErrorSource*;
+  using iterator = ErrorSource*;
+
+  ErrorSourceList() = default;
+  ErrorSourceList(const ErrorSourceList& other) { assign(other); }
+  ErrorSourceList& operator=(const ErrorSourceList& other) {
+    if (this != &other) assign(other);
+    return *this;
+  }
+  ErrorSourceList(ErrorSourceList&& other) noexcept { take(other); }
+  ErrorSourceList& operator=(ErrorSourceList&& other) noexcept {
+    if (this != &other) take(other);
+    return *this;
+  }
+
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  const ErrorSource* data() const { return size_ <= kInline ? inline_ : heap_.data(); }
+  ErrorSource* data() { return size_ <= kInline ? inline_ : heap_.data(); }
+  const ErrorSource* begin() const { return data(); }
+  const ErrorSource* end() const { return data() + size_; }
+  ErrorSource* begin() { return data(); }
+  ErrorSource* end() { return data() + size_; }
+  const ErrorSource& operator[](std::size_t i) const { return data()[i]; }
+  ErrorSource& operator[](std::size_t i) { return data()[i]; }
+  const ErrorSource& front() const { return data()[0]; }
+  const ErrorSource& back() const { return data()[size_ - 1]; }
+
+  void clear() {
+    size_ = 0;
+    heap_.clear();
+  }
+  /// Makes the list n long (new entries uninitialised) and returns its storage.
+  ErrorSource* resize(std::size_t n) {
+    if (n > kInline) {
+      if (size_ <= kInline) heap_.assign(inline_, inline_ + size_);
+      heap_.resize(n);
+    } else if (size_ > kInline) {
+      std::copy(heap_.begin(), heap_.begin() + n, inline_);
+      heap_.clear();
+    }
+    size_ = n;
+    return data();
+  }
+  void push_back(const ErrorSource& s) {
+    const std::size_t n = size_;
+    resize(n + 1)[n] = s;
+  }
+  /// Appends other's sources.
+  void append(const ErrorSourceList& other) {
+    const std::size_t n = size_;
+    ErrorSource* d = resize(n + other.size_);
+    std::copy(other.begin(), other.end(), d + n);
+  }
+  /// Conversion for code written against the former std::vector interface.
+  std::vector<ErrorSource> toVector() const { return std::vector<ErrorSource>(begin(), end()); }
+
+ private:
+  void assign(const ErrorSourceList& other) {
+    if (other.size_ <= kInline) {
+      heap_.clear();
+      std::copy(other.inline_, other.inline_ + other.size_, inline_);
+    } else {
+      heap_ = other.heap_;
+    }
+    size_ = other.size_;
+  }
+  void take(ErrorSourceList& other) {
+    if (other.size_ <= kInline) {
+      heap_.clear();
+      std::copy(other.inline_, other.inline_ + other.size_, inline_);
+    } else {
+      heap_ = std::move(other.heap_);
+    }
+    size_ = other.size_;
+    other.size_ = 0;
+    other.heap_.clear();
+  }
+
+  std::size_t size_ = 0;
+  ErrorSource inline_[kInline];
+  std::vector<ErrorSource> heap_;  // all sources when size_ > kInline
 };
 
 /// A point in some frame with its 3x3 covariance (m^2) and the linearised map from every error source.
@@ -76,12 +178,14 @@ class UncertainTransform {
   const Mat6& covariance() const { return cov_; }
   /// Covariance in the public message convention: [dt; dtheta] in the parent frame.
   Mat6 messageCovariance() const;
-  const std::vector<ErrorSource>& errorSources() const { return sources_; }
+  const ErrorSourceList& errorSources() const { return sources_; }
 
   /// T_a_c = T_a_b * T_b_c: Sigma_ac = Ad(T_bc^-1) Sigma_ab Ad(T_bc^-1)^T + Sigma_bc.
   UncertainTransform operator*(const UncertainTransform& T_b_c) const;
   /// T_b_a = T_a_b^-1 = [R^T, -R^T t]: Sigma_ba = Ad(T_ab) Sigma_ab Ad(T_ab)^T.
   UncertainTransform inverse() const;
+  /// T_a_b^-1 * T_a_c in one step (one covariance propagation instead of two): see between().
+  UncertainTransform inverseTimes(const UncertainTransform& T_a_c) const;
 
   /// p_a = T_a_b * q_b for an exact point q_b (m).
   Vec3 transformPoint(const Vec3& q_b) const { return R_ * q_b + t_; }
@@ -96,15 +200,17 @@ class UncertainTransform {
   Vec3 orientationWorstCaseAxes() const;
 
  private:
-  UncertainTransform(const Mat3& R, const Vec3& t, const Mat6& cov, std::vector<ErrorSource> sources);
+  struct Uninitialized {};
+  explicit UncertainTransform(Uninitialized) {}
 
   Mat3 R_;
   Vec3 t_;
   Mat6 cov_;
-  std::vector<ErrorSource> sources_;
+  ErrorSourceList sources_;
 };
 
-/// T_a_b = T_w_a^-1 * T_w_b: the pose of b in a, given both in a common frame w.
+/// T_a_b = T_w_a^-1 * T_w_b: the pose of b in a, given both in a common frame w. Computed in one step:
+/// eta_ab = -Ad(T_ab^-1) eta_wa + eta_wb (the same result as T_w_a.inverse() * T_w_b, one propagation fewer).
 UncertainTransform between(const UncertainTransform& T_w_a, const UncertainTransform& T_w_b);
 
 /// SE(3) adjoint for the [rotation; translation] ordering: Ad(T) = [R 0; skew(t) R  R],
