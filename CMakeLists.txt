@@ -54,6 +54,9 @@ target_include_directories(surgnav_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_include_directories(surgnav_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS} ${YAML_CPP_INCLUDE_DIR})
 target_link_libraries(surgnav_core PUBLIC yaml-cpp pthread)
 set_target_properties(surgnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# The uncertainty propagation is small fixed-size linear algebra on every lookup: -O3 (full unrolling and
+# vectorisation of the 3x3 block loops) roughly halves its cost against the default -O2 of RelWithDebInfo.
+target_compile_options(surgnav_core PRIVATE -O3)
 
 # ---------------------------------------------------------------------------------------------------
 # The ROS layer and executables (catkin headers as system headers, so their warnings cannot fail -Werror).

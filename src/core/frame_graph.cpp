@@ -769,7 +769,7 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
     } else if (i == 0) {
       out.T_target_source = T_common_target.inverse();
     } else {
-      out.T_target_source = T_common_target.inverse() * T_common_source;
+      out.T_target_source = T_common_target.inverseTimes(T_common_source);  // one propagation, not two
     }
     lock.unlock();
     out.point = pointErrorReport(out.T_target_source, point_source, confidence);

@@ -29,9 +29,17 @@ Mat6 messageFromInternalJacobian(const Mat3& R) {
 
 namespace {
 // R X R^T for a 3x3 X.
-inline Mat3 rotateBlock(const Mat3& R, const Mat3& X) {
-  const Mat3 RX = R * X;
-  return RX * R.transpose();
+template <class Block>
+inline Mat3 rotateBlock(const Mat3& R, const Block& X) {
+  double RX[3][3];
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) RX[i][j] = R(i, 0) * X(0, j) + R(i, 1) * X(1, j) + R(i, 2) * X(2, j);
+  }
+  Mat3 Y;
+  for (int j = 0; j < 3; ++j) {
+    for (int i = 0; i < 3; ++i) Y(i, j) = RX[i][0] * R(j, 0) + RX[i][1] * R(j, 1) + RX[i][2] * R(j, 2);
+  }
+  return Y;
 }
 // skew(t) X: the cross product of t with every column of X.
 inline Mat3 crossColumns(const Vec3& t, const Mat3& X) {
@@ -43,21 +51,67 @@ inline Mat3 crossColumns(const Vec3& t, const Mat3& X) {
 // Ad Sigma Ad^T for a symmetric Sigma = [A B; B^T C] (eta = [alpha; eps]) and Ad = [R 0; skew(t) R  R], by
 // blocks: Ad = L D with D = diag(R, R), L = [I 0; skew(t) I]. With A' = R A R^T, B' = R B R^T, C' = R C R^T
 // and E = skew(t) A' + B'^T:
-//   Ad Sigma Ad^T = [A'  E^T; E  C' + skew(t) B' + E skew(t)^T]   (the bottom-right block symmetrised).
+//   Ad Sigma Ad^T = [A'  E^T; E  C' + skew(t) B' + E skew(t)^T]   (symmetric by construction: A' and the
+// bottom-right block are computed on one triangle and mirrored). Plain loops over fixed bounds, no temporaries.
 Mat6 adjointSandwich(const Mat3& R, const Vec3& t, const Mat6& Sigma) {
-  const Mat3 A = rotateBlock(R, Sigma.topLeftCorner<3, 3>());
-  const Mat3 B = rotateBlock(R, Sigma.topRightCorner<3, 3>());
-  const Mat3 C = rotateBlock(R, Sigma.bottomRightCorner<3, 3>());
-  const Mat3 E = crossColumns(t, A) + B.transpose();
-  // E skew(t)^T = (skew(t) E^T)^T: row i is t x (row i of E).
-  const Mat3 F = crossColumns(t, B) + crossColumns(t, Mat3(E.transpose())).transpose();
+  double RA[3][3], RB[3][3], RC[3][3];  // R A, R B, R C (row i, column j)
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      double a = 0.0, b = 0.0, c = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        const double r = R(i, k);
+        a += r * Sigma(k, j);
+        b += r * Sigma(k, 3 + j);
+        c += r * Sigma(3 + k, 3 + j);
+      }
+      RA[i][j] = a;
+      RB[i][j] = b;
+      RC[i][j] = c;
+    }
+  }
+  double Ap[3][3], Bp[3][3], Cp[3][3];  // A' = (R A) R^T etc.
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      double b = 0.0;
+      for (int k = 0; k < 3; ++k) b += RB[i][k] * R(j, k);
+      Bp[i][j] = b;
+      if (j < i) continue;
+      double a = 0.0, c = 0.0;
+      for (int k = 0; k < 3; ++k) {
+        a += RA[i][k] * R(j, k);
+        c += RC[i][k] * R(j, k);
+      }
+      Ap[i][j] = Ap[j][i] = a;
+      Cp[i][j] = Cp[j][i] = c;
+    }
+  }
+  const double tx = t.x(), ty = t.y(), tz = t.z();
+  // E = skew(t) A' + B'^T; column j of skew(t) X is t x X(:, j).
+  double E[3][3];
+  for (int j = 0; j < 3; ++j) {
+    E[0][j] = ty * Ap[2][j] - tz * Ap[1][j] + Bp[j][0];
+    E[1][j] = tz * Ap[0][j] - tx * Ap[2][j] + Bp[j][1];
+    E[2][j] = tx * Ap[1][j] - ty * Ap[0][j] + Bp[j][2];
+  }
+  // F = skew(t) B' + E skew(t)^T; row i of E skew(t)^T is t x E(i, :).
+  double F[3][3];
+  for (int j = 0; j < 3; ++j) {
+    F[0][j] = ty * Bp[2][j] - tz * Bp[1][j];
+    F[1][j] = tz * Bp[0][j] - tx * Bp[2][j];
+    F[2][j] = tx * Bp[1][j] - ty * Bp[0][j];
+  }
+  for (int i = 0; i < 3; ++i) {
+    F[i][0] += ty * E[i][2] - tz * E[i][1];
+    F[i][1] += tz * E[i][0] - tx * E[i][2];
+    F[i][2] += tx * E[i][1] - ty * E[i][0];
+  }
   Mat6 out;
-  for (int c = 0; c < 3; ++c) {
-    for (int r = 0; r < 3; ++r) {
-      out(r, c) = (r == c) ? A(r, c) : 0.5 * (A(r, c) + A(c, r));
-      out(3 + r, c) = E(r, c);
-      out(r, 3 + c) = E(c, r);
-      out(3 + r, 3 + c) = (r == c) ? C(r, c) + F(r, c) : 0.5 * ((C(r, c) + F(r, c)) + (C(c, r) + F(c, r)));
+  for (int j = 0; j < 3; ++j) {
+    for (int i = 0; i < 3; ++i) {
+      out(i, j) = Ap[i][j];
+      out(3 + i, j) = E[i][j];
+      out(j, 3 + i) = E[i][j];
+      out(3 + i, 3 + j) = (i == j) ? Cp[i][j] + F[i][j] : Cp[i][j] + 0.5 * (F[i][j] + F[j][i]);
     }
   }
   return out;
