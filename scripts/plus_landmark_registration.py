@@ -7,10 +7,13 @@ both). Prints every collected point, the registration and its errors, and compar
 the pairs derived independently in shared/data/real (landmark_point_pairs_derived.csv).
 """
 import argparse
+import itertools
 import math
 import sys
+import time
 import xml.etree.ElementTree as ET
 
+import numpy as np
 import rospy
 from geometry_msgs.msg import Point
 
@@ -38,6 +41,16 @@ def derived_pairs(path):
     return out
 
 
+def rigid_fit_rms(model, measured):
+    """RMS residual of the least-squares rigid fit of model onto measured (Arun with the reflection guard)."""
+    cm, cd = model.mean(axis=0), measured.mean(axis=0)
+    U, _, Vt = np.linalg.svd((model - cm).T @ (measured - cd))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    r = measured - (model - cm) @ R.T - cd
+    return math.sqrt((r ** 2).sum(axis=1).mean())
+
+
 def dist(a, b):
     return math.sqrt((a.x - b.x) ** 2 + (a.y - b.y) ** 2 + (a.z - b.z) ** 2)
 
@@ -48,31 +61,53 @@ def main():
     p.add_argument("--derived", default="", help="landmark_point_pairs_derived.csv (optional comparison)")
     p.add_argument("--min-separation", type=float, default=0.015, help="m between two divots")
     p.add_argument("--timeout", type=float, default=120.0, help="s of ROS time for the whole collection")
+    p.add_argument("--max-fre", type=float, default=0.002, help="m; a larger FRE fails the run")
     a = p.parse_args(rospy.myargv()[1:])
     rospy.init_node("surgnav_plus_registration", disable_signals=True)
     landmarks = landmarks_from_plus_config(a.config)
     rospy.wait_for_service(NODE + "/collect_point", timeout=30)
     collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
     register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
+    wall_deadline = time.time() + 30
     while rospy.get_time() == 0 and not rospy.is_shutdown():  # wait for the bag's /clock
-        rospy.sleep(0.05)
-    start = rospy.get_time()
-    collected = []
-    print("collecting %d landmarks from the stylus stream (still for 0.7 s within 0.5 mm)" % len(landmarks), flush=True)
-    while len(collected) < len(landmarks):
-        if rospy.get_time() - start > a.timeout:
-            print("FAILED: only %d of %d landmarks collected" % (len(collected), len(landmarks)))
+        if time.time() > wall_deadline:
+            print("FAILED: no /clock from the bag playback within 30 s")
             return 1
-        r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=0.7, max_motion=0.5e-3, timeout=5.0)
+        time.sleep(0.05)
+    start = rospy.get_time()
+    candidates = []
+    print("collecting still periods of the stylus tip (0.7 s within 0.5 mm) until the recording ends", flush=True)
+    last_clock, last_wall = rospy.get_time(), time.time()
+    while rospy.get_time() - start < a.timeout:
+        r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=0.7, max_motion=0.5e-3, timeout=3.0)
+        now = rospy.get_time()
+        if now != last_clock:
+            last_clock, last_wall = now, time.time()
+        elif time.time() - last_wall > 5.0:
+            break  # the bag has ended: the clock stopped
         if not r.success:
             continue  # moving between divots, or tracking lost: try again
         pt = r.point.point
-        if collected and min(dist(pt, c) for c in collected) < a.min_separation:
+        if candidates and dist(pt, candidates[-1][0]) < a.min_separation:
             continue  # still in the divot just collected
-        collected.append(pt)
-        print("  landmark %s: (%.2f, %.2f, %.2f) mm in the reference frame, %d samples, motion %.3f mm RMS" % (
-            landmarks[len(collected) - 1][0], 1e3 * pt.x, 1e3 * pt.y, 1e3 * pt.z, r.samples, 1e3 * r.motion_rms),
-            flush=True)
+        candidates.append((pt, r))
+        print("  still period %d: (%.2f, %.2f, %.2f) mm in the reference frame, %d samples, motion %.3f mm RMS" % (
+            len(candidates), 1e3 * pt.x, 1e3 * pt.y, 1e3 * pt.z, r.samples, 1e3 * r.motion_rms), flush=True)
+    if len(candidates) < len(landmarks):
+        print("FAILED: %d still periods for %d landmarks" % (len(candidates), len(landmarks)))
+        return 1
+    # The divots are visited in order; other still periods (the stylus put down before or after) are the ones
+    # that do not fit the phantom: keep the order-preserving choice of 8 with the smallest rigid-fit residual.
+    model = np.array([[p.x, p.y, p.z] for _, p in landmarks])
+    best = None
+    for subset in itertools.combinations(range(len(candidates)), len(landmarks)):
+        pts = np.array([[candidates[i][0].x, candidates[i][0].y, candidates[i][0].z] for i in subset])
+        fre = rigid_fit_rms(model, pts)
+        if best is None or fre < best[0]:
+            best = (fre, subset)
+    collected = [candidates[i][0] for i in best[1]]
+    skipped = [i + 1 for i in range(len(candidates)) if i not in best[1]]
+    print("landmarks = still periods %s; not in a divot: %s" % ([i + 1 for i in best[1]], skipped or "none"), flush=True)
     moving = [p for _, p in landmarks]
     r = register(fixed_frame="patient_ref", moving_frame="phantom", fixed_points=collected, moving_points=moving,
                  targets=moving, store=False)
@@ -92,6 +127,9 @@ def main():
         ref = derived_pairs(a.derived)
         diffs = [math.sqrt(sum((getattr(c, ax) - d[i]) ** 2 for i, ax in enumerate("xyz"))) for c, d in zip(collected, ref)]
         print("collected vs derived pairs: max %.3f mm, mean %.3f mm" % (1e3 * max(diffs), 1e3 * sum(diffs) / len(diffs)))
+    if r.fre_rms > a.max_fre:
+        print("FAILED: FRE %.2f mm above %.2f mm: the collected points do not fit the phantom" % (1e3 * r.fre_rms, 1e3 * a.max_fre))
+        return 1
     print("REAL DATA RUN OK")
     return 0
 

@@ -94,7 +94,15 @@ bool NavigationNode::onCalibratePivot(CalibratePivot::Request& req, CalibratePiv
     std::vector<ToolPose> poses;
     switch (req.action) {
       case CalibratePivot::Request::SOLVE_GIVEN:
-        if (req.poses.empty()) throw InvalidInputError("action SOLVE_GIVEN with no poses (use START / STOP_AND_SOLVE for a live collection)");
+        if (req.poses.empty()) {
+          // Empty poses = the live collection so far (it keeps running).
+          std::lock_guard<std::mutex> lock(pivot_mutex_);
+          if (!pivot_collection_ || pivot_collection_->tool != req.tool_frame) {
+            throw InvalidInputError("action SOLVE_GIVEN with no poses and no live collection of '" + req.tool_frame +
+                                    "' running (call START first, or pass poses)");
+          }
+          poses = pivot_collection_->poses;
+        }
         for (std::size_t i = 0; i < req.poses.size(); ++i) {
           const ros_conv::RigidPose T = ros_conv::toRigid(req.poses[i], "poses[" + std::to_string(i) + "]");
           poses.push_back(ToolPose{T.R, T.t});
@@ -174,10 +182,16 @@ bool NavigationNode::onCollectPoint(CollectPoint::Request& req, CollectPoint::Re
     };
     std::vector<Sample> window;
     const ros::Time start = ros::Time::now();
+    // Under sim time the clock can stop (a bag that ended): the wall clock bounds the wait as well.
+    const ros::WallTime wall_start = ros::WallTime::now();
     double last_stamp = -1.0;
     std::string last_problem = "no data";
     double motion_rms = 0.0;
     while (ros::ok()) {
+      if ((ros::WallTime::now() - wall_start).toSec() > timeout + 2.0 && (ros::Time::now() - start).toSec() < timeout) {
+        throw InvalidInputError("collect_point: ROS time stopped advancing (no /clock?) while waiting for '" +
+                                req.tip_frame + "' in '" + req.reference_frame + "'");
+      }
       if ((ros::Time::now() - start).toSec() > timeout) {
         throw InvalidInputError("collect_point: no still window of " + std::to_string(duration) + " s within " +
                                 std::to_string(timeout) + " s for '" + req.tip_frame + "' in '" + req.reference_frame +
