@@ -20,6 +20,9 @@ def medians(paths):
                 continue
             key = (parts[0], parts[1])
             times[key] = b["real_time"]
+            for q in ("p50_us", "p99_us"):  # percentile counters, where a benchmark reports them
+                if q in b:
+                    times[(parts[0] + "_" + q[:3], parts[1])] = b[q]
     return times
 
 

@@ -1,20 +1,39 @@
 #!/usr/bin/env bash
-# Runs every benchmark binary and prints one line "ratio <name> <ours/peer>" per comparison (lower is better).
-# Benchmarks are registered in pairs "<name>/ours" and "<name>/peer"; both run in the same process and
-# the ratio uses the median real time of the repetitions.
-set -euo pipefail
-build_dir=${1:-build}
+# Runs every benchmark binary (build/bench/bench_*) and prints one line "ratio <name> <ours/peer>" per
+# comparison (lower is better). Benchmarks are registered in pairs "<name>/ours" and "<name>/peer"; both run
+# in the same process and the ratio uses the median real time of the repetitions.
+# For the ROS service benchmark a ROS master is started on a free port with surgnav_node (default scene)
+# and the echo service beside it; all of them are stopped on exit.
+set -uo pipefail
+build_dir=$(realpath -m "${1:-build}")
+devel_dir=$(realpath -m "${2:-$build_dir/devel}")
 out="$build_dir/bench_results"
 mkdir -p "$out"
+rm -f "$out"/*.json
 status=0
-for bin in "$build_dir"/bench/*; do
+pids=()
+cleanup() { for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done; sleep 1; for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null; done; }
+trap cleanup EXIT
+if [ -x "$build_dir/bench/bench_lookup_service" ] && [ -f "$devel_dir/setup.bash" ]; then
+  set +u; source "$devel_dir/setup.bash"; set -u
+  port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  export ROS_MASTER_URI="http://127.0.0.1:$port" ROS_HOSTNAME=127.0.0.1 ROS_LOG_DIR="$out/ros_log"
+  roscore -p "$port" > "$out/roscore.log" 2>&1 & pids+=($!)
+  for _ in $(seq 50); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
+  "$devel_dir/lib/surgnav/surgnav_node" _scene:="$(dirname "$0")/../config/default_scene.yaml" _calibration_file:=none \
+    > "$out/node.log" 2>&1 & pids+=($!)
+  "$build_dir/bench/echo_lookup_service" > "$out/echo.log" 2>&1 & pids+=($!)
+fi
+for bin in "$build_dir"/bench/bench_*; do
   [ -x "$bin" ] || continue
   name=$(basename "$bin")
   echo "== $name"
-  "$bin" --benchmark_repetitions="${BENCH_REPETITIONS:-5}" --benchmark_report_aggregates_only=true \
+  reps=${BENCH_REPETITIONS:-5}
+  [ "$name" = bench_lookup_service ] && reps=1  # 10 000 calls per side, once
+  "$bin" --benchmark_repetitions="$reps" --benchmark_report_aggregates_only="$([ "$reps" -gt 1 ] && echo true || echo false)" \
     --benchmark_min_time="${BENCH_MIN_TIME:-0.2}" --benchmark_out="$out/$name.json" --benchmark_out_format=json \
     > "$out/$name.txt" 2>&1 || { cat "$out/$name.txt"; status=1; continue; }
-  grep -E "_median" "$out/$name.txt" || true
+  grep -E "_median|p50|/ours|/peer" "$out/$name.txt" | grep -vE "_mean|_stddev|_cv" || true
 done
-/usr/bin/python3 "$(dirname "$0")/bench_ratios.py" "$out"/*.json
+/usr/bin/python3 "$(dirname "$0")/bench_ratios.py" "$out"/*.json || status=1
 exit $status
