@@ -16,6 +16,9 @@ deps:
 	@bash scripts/install_deps.sh
 
 configure: deps
+	@# catkin caches the environment at configure time; the python message directory must exist by then,
+	@# or python tests run through run_tests cannot import surgnav.msg on a fresh clone.
+	@mkdir -p $(DEVEL_DIR)/lib/python3/dist-packages
 	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(DEVEL_DIR) \
 	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR)-configure.log 2>&1 \
 	  || { cat $(BUILD_DIR)-configure.log; exit 1; }

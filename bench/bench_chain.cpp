@@ -11,43 +11,21 @@
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 
+#include "bench_scene.h"
+
 using namespace surgnav;
+using namespace surgnav::bench;
 
 namespace {
 
-struct Pose {
-  Mat3 R;
-  Vec3 t;
-};
-
-// The scene (m, rad): a reference body and a pointer about 1.5 m from the camera, a CT registration and a
-// 0.15 m tip offset.
+// The tracked bodies (m, rad), about 1.5 m from the camera; the static edges are in bench_scene.h.
 const Pose kTrackerPatientRef{matrixFromRpy(0.1, -0.2, 0.3), Vec3(0.05, -0.02, -1.50)};
 const Pose kTrackerPointer{matrixFromRpy(-0.4, 0.2, 1.0), Vec3(0.12, 0.04, -1.45)};
-const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
-const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
 
 Mat6 trackerCovariance() {
   Vec6 s;
   s << 2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 5e-4;  // m, rad
   return s.cwiseAbs2().asDiagonal();
-}
-
-geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
-                                      double stamp) {
-  geometry_msgs::TransformStamped m;
-  m.header.frame_id = parent;
-  m.child_frame_id = child;
-  m.header.stamp = ros::Time(stamp);
-  m.transform.translation.x = p.t.x();
-  m.transform.translation.y = p.t.y();
-  m.transform.translation.z = p.t.z();
-  const Quat q(p.R);
-  m.transform.rotation.x = q.x();
-  m.transform.rotation.y = q.y();
-  m.transform.rotation.z = q.z();
-  m.transform.rotation.w = q.w();
-  return m;
 }
 
 void ours(benchmark::State& state) {

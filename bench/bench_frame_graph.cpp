@@ -24,7 +24,10 @@
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/rotation.h"
 
+#include "bench_scene.h"
+
 using namespace surgnav;
+using namespace surgnav::bench;
 
 namespace {
 
@@ -32,11 +35,6 @@ constexpr double kRate = 250.0;      // Hz
 constexpr double kBuffer = 10.0;     // s
 constexpr double kStart = 1000.0;    // s, first stamp
 constexpr int kSamples = static_cast<int>(kRate * kBuffer);
-
-struct Pose {
-  Mat3 R;
-  Vec3 t;
-};
 
 // A slow, smooth motion of both bodies about 1.5 m from the camera.
 Pose patientRefAt(double t) {
@@ -46,30 +44,11 @@ Pose pointerAt(double t) {
   return {matrixFromRpy(-0.4, 0.2 + 0.2 * std::sin(0.5 * t), 1.0 + 0.1 * t),
           Vec3(0.12 + 0.02 * std::sin(t), 0.04, -1.45)};
 }
-const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
-const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
 
 Mat6 diagCov(double st, double sr) {
   Vec6 s;
   s << st, st, 2 * st, sr, sr, 0.5 * sr;
   return s.cwiseAbs2().asDiagonal();
-}
-
-geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
-                                      double stamp) {
-  geometry_msgs::TransformStamped m;
-  m.header.frame_id = parent;
-  m.child_frame_id = child;
-  m.header.stamp = ros::Time(stamp);
-  m.transform.translation.x = p.t.x();
-  m.transform.translation.y = p.t.y();
-  m.transform.translation.z = p.t.z();
-  const Quat q(p.R);
-  m.transform.rotation.x = q.x();
-  m.transform.rotation.y = q.y();
-  m.transform.rotation.z = q.z();
-  m.transform.rotation.w = q.w();
-  return m;
 }
 
 FrameGraphConfig graphConfig(bool memo) {

@@ -229,6 +229,18 @@ void FrameGraph::setStaticImpl(const std::string& parent, const std::string& chi
   bumpVersion();
 }
 
+namespace {
+// A static edge from R, t and a message-convention covariance, validated; the error names the edge.
+UncertainTransform validatedStaticEdge(const std::string& parent, const std::string& child, const Mat3& R,
+                                       const Vec3& t, const Mat6& covariance, const std::optional<Vec6>& bounds) {
+  try {
+    return UncertainTransform::fromMessage(R, t, covariance, bounds);
+  } catch (const InvalidInputError& e) {
+    throw InvalidInputError("static edge '" + parent + "' -> '" + child + "': " + e.what());
+  }
+}
+}  // namespace
+
 void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
                            const StaticProvenance& provenance) {
   setStaticImpl(parent, child, T, T.messageCovariance(), std::nullopt, provenance, false);
@@ -237,13 +249,8 @@ void FrameGraph::addStatic(const std::string& parent, const std::string& child, 
 void FrameGraph::addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
                            const Mat6& covariance, const std::optional<Vec6>& bounds,
                            const StaticProvenance& provenance) {
-  UncertainTransform T;
-  try {
-    T = UncertainTransform::fromMessage(R, t, covariance, bounds);
-  } catch (const InvalidInputError& e) {
-    throw InvalidInputError("static edge '" + parent + "' -> '" + child + "': " + e.what());
-  }
-  setStaticImpl(parent, child, T, covariance, bounds, provenance, false);
+  setStaticImpl(parent, child, validatedStaticEdge(parent, child, R, t, covariance, bounds), covariance, bounds,
+                provenance, false);
 }
 
 void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
@@ -254,13 +261,8 @@ void FrameGraph::replaceStatic(const std::string& parent, const std::string& chi
 void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
                                const Mat6& covariance, const std::optional<Vec6>& bounds,
                                const StaticProvenance& provenance) {
-  UncertainTransform T;
-  try {
-    T = UncertainTransform::fromMessage(R, t, covariance, bounds);
-  } catch (const InvalidInputError& e) {
-    throw InvalidInputError("static edge '" + parent + "' -> '" + child + "': " + e.what());
-  }
-  setStaticImpl(parent, child, T, covariance, bounds, provenance, true);
+  setStaticImpl(parent, child, validatedStaticEdge(parent, child, R, t, covariance, bounds), covariance, bounds,
+                provenance, true);
 }
 
 void FrameGraph::setTracked(const std::string& tracker, const std::string& body, const TrackedEdgeConfig& config) {

@@ -1,0 +1,39 @@
+// The navigation scene shared by the tf2 comparisons (bench_chain, bench_frame_graph): poses (m, rad) of
+// the static edges and the conversion to the TransformStamped that tf2::BufferCore takes.
+#pragma once
+
+#include <string>
+
+#include <geometry_msgs/TransformStamped.h>
+
+#include "surgnav/core/rotation.h"
+
+namespace surgnav::bench {
+
+struct Pose {
+  Mat3 R;
+  Vec3 t;
+};
+
+// A CT registration and a 0.15 m tip offset.
+inline const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
+inline const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
+
+inline geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
+                                             double stamp) {
+  geometry_msgs::TransformStamped m;
+  m.header.frame_id = parent;
+  m.child_frame_id = child;
+  m.header.stamp = ros::Time(stamp);
+  m.transform.translation.x = p.t.x();
+  m.transform.translation.y = p.t.y();
+  m.transform.translation.z = p.t.z();
+  const Quat q(p.R);
+  m.transform.rotation.x = q.x();
+  m.transform.rotation.y = q.y();
+  m.transform.rotation.z = q.z();
+  m.transform.rotation.w = q.w();
+  return m;
+}
+
+}  // namespace surgnav::bench
