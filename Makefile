@@ -38,7 +38,7 @@ real-data: build
 
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
-	@bash scripts/run_bench.sh $(BUILD_DIR)
+	@bash scripts/run_bench.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 clean:
 	rm -rf $(BUILD_DIR) $(DEVEL_DIR) $(BUILD_DIR)-configure.log

@@ -13,6 +13,9 @@ def medians(paths):
         for b in data.get("benchmarks", []):
             if b.get("run_type") == "aggregate" and b.get("aggregate_name") != "median":
                 continue
+            if b.get("error_occurred"):  # skipped (e.g. no ROS master): no figure
+                print("skipped %s: %s" % (b["name"], b.get("error_message", "")), file=sys.stderr)
+                continue
             name = b.get("run_name", b["name"])
             # Strip benchmark-added suffixes such as '/real_time' or '/threads:4'.
             parts = name.split("/")
@@ -30,7 +33,7 @@ def main(paths):
     times = medians(paths)
     found = 0
     for (ratio, side), t in sorted(times.items()):
-        if side != "ours" or (ratio, "peer") not in times:
+        if side != "ours" or (ratio, "peer") not in times or times[(ratio, "peer")] <= 0:
             continue
         print("ratio %s %.3f" % (ratio, t / times[(ratio, "peer")]))
         found += 1
