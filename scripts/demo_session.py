@@ -215,11 +215,17 @@ def write_plot(samples, path):
     except ImportError:
         print("(python3-matplotlib missing: no plot)")
         return
-    t = [x[0] for x in samples]
+    # Break the lines where tracking was lost (no valid sample for more than 0.1 s).
+    rows = []
+    for prev, x in zip([None] + samples[:-1], samples):
+        if prev is not None and x[0] - prev[0] > 0.1:
+            rows.append((0.5 * (x[0] + prev[0]),) + (float("nan"),) * 4)
+        rows.append(x)
+    t = [x[0] for x in rows]
     fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(t, [1e3 * x[1] for x in samples], lw=0.8, label="true tip error")
-    ax.plot(t, [1e3 * x[2] for x in samples], lw=1.2, label="95 % bound")
-    ax.plot(t, [1e3 * x[3] for x in samples], lw=1.0, ls="--", label="predicted RMS error")
+    ax.plot(t, [1e3 * x[1] for x in rows], lw=0.8, label="true tip error")
+    ax.plot(t, [1e3 * x[2] for x in rows], lw=1.2, label="95 % bound")
+    ax.plot(t, [1e3 * x[3] for x in rows], lw=1.0, ls="--", label="predicted RMS error")
     ax.set_xlabel("navigation time (s)")
     ax.set_ylabel("mm")
     ax.set_title("surgnav demo: pointer tip in CT")
