@@ -7,6 +7,7 @@ packages=(
   librosbag-dev python3-rosbag ros-geometry-msgs python3-geometry-msgs libvisualization-msgs-dev
   libdiagnostic-msgs-dev libstd-srvs-dev libeigen3-dev libyaml-cpp-dev
   libgtest-dev googletest libbenchmark-dev python3-matplotlib python3-numpy python3-yaml
+  rosbash python3-rospy python3-rospkg python3-std-msgs python3-std-srvs python3-diagnostic-msgs
 )
 missing=()
 for p in "${packages[@]}"; do
