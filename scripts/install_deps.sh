@@ -1,14 +1,10 @@
 #!/usr/bin/env bash
-# Installs the Debian packages surgnav needs (skipping what is already there). Run as root.
+# Installs the Debian packages surgnav needs (scripts/debian_packages.txt, plus any lists given as arguments),
+# skipping what is already there. Run as root (or with sudo).
 set -euo pipefail
-packages=(
-  build-essential cmake catkin
-  ros-core-dev libtf2-ros-dev libtf2-eigen-dev libtf2-geometry-msgs-dev librostest-dev python3-rostest
-  librosbag-dev python3-rosbag ros-geometry-msgs python3-geometry-msgs libvisualization-msgs-dev
-  libdiagnostic-msgs-dev libstd-srvs-dev libeigen3-dev libyaml-cpp-dev
-  libgtest-dev googletest libbenchmark-dev python3-matplotlib python3-numpy python3-yaml
-  rosbash python3-rospy python3-rospkg python3-std-msgs python3-std-srvs python3-diagnostic-msgs
-)
+here=$(cd "$(dirname "$0")" && pwd)
+lists=("$here/debian_packages.txt" "$@")
+mapfile -t packages < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "${lists[@]}" | grep -v '^$')
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
