@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/Eigenvalues>
@@ -55,6 +56,122 @@ double chi2inv3Uncached(double confidence) {
   return x;
 }
 }  // namespace
+
+namespace {
+
+void checkDof(int dof) {
+  if (dof < 1 || dof > kChi2MaxDof) {
+    std::ostringstream s;
+    s << "chi-square degrees of freedom must be in [1, " << kChi2MaxDof << "], got " << dof;
+    throw InvalidInputError(s.str());
+  }
+}
+
+// Both tails of the chi-square distribution at x > 0 (h = x/2, a = dof/2): the one computed directly is
+// accurate to a few ulps; the other is its complement.
+struct Chi2Tails {
+  double lower;  // P(chi2_dof <= x)
+  double upper;  // Q = 1 - P
+};
+
+Chi2Tails chi2Tails(double x, int dof) {
+  const double h = 0.5 * x;
+  const double a = 0.5 * dof;
+  if (h < a + 1.0) {
+    // P(a, h) = e^-h h^a / Gamma(a+1) * (1 + h/(a+1) + h^2/((a+1)(a+2)) + ...): every term positive, the
+    // ratio of successive terms h/(a+n+1) < 1 and falling. Gamma(a+1) <= Gamma(51): tgamma is exact enough
+    // and (unlike lgamma) touches no global state.
+    double term = std::exp(-h + a * std::log(h) - std::log(std::tgamma(a + 1.0)));
+    double sum = term;
+    for (int n = 1; n < 2000 && term > 1e-17 * sum; ++n) {
+      term *= h / (a + n);
+      sum += term;
+    }
+    const double lower = std::min(sum, 1.0);
+    return {lower, 1.0 - lower};
+  }
+  // Upper tail in closed form. e^-h underflows only for h > 745, where Q < 1e-200 for dof <= 100.
+  double upper = 0.0;
+  if (dof % 2 == 0) {
+    double term = std::exp(-h);  // h^k / k! e^-h, k = 0
+    for (int k = 0; k < dof / 2; ++k) {
+      if (k > 0) term *= h / k;
+      upper += term;
+    }
+  } else {
+    const double r = std::sqrt(h);
+    upper = std::erfc(r);
+    double term = std::exp(-h) * r * (2.0 / std::sqrt(M_PI));  // e^-h h^(1/2) / Gamma(3/2)
+    for (int k = 0; k < (dof - 1) / 2; ++k) {
+      if (k > 0) term *= h / (k + 0.5);
+      upper += term;
+    }
+  }
+  upper = std::min(upper, 1.0);
+  return {1.0 - upper, upper};
+}
+
+// The chi-square density at x > 0.
+double chi2pdf(double x, int dof) {
+  const double a = 0.5 * dof;
+  return std::exp((a - 1.0) * std::log(x) - 0.5 * x - a * M_LN2 - std::log(std::tgamma(a)));
+}
+
+double chi2invUncached(double confidence, int dof) {
+  // g(x) increases with x and has derivative pdf(x): g = P(x) - c for c <= 0.5, g = (1 - c) - Q(x) above, where
+  // 1 - c is exact (Sterbenz) and Q is the accurately computed tail.
+  const bool use_upper = confidence > 0.5;
+  const double target = use_upper ? 1.0 - confidence : confidence;
+  auto g = [&](double x) {
+    const Chi2Tails p = chi2Tails(x, dof);
+    return use_upper ? target - p.upper : p.lower - target;
+  };
+  double lo = 0.0, hi = std::max(1.0, static_cast<double>(dof));
+  while (g(hi) < 0.0) {
+    lo = hi;
+    hi *= 2.0;
+  }
+  double x = 0.5 * (lo + hi);
+  for (int i = 0; i < 400; ++i) {
+    const double G = g(x);
+    if (G == 0.0) return x;
+    if (G < 0.0) lo = x; else hi = x;
+    const double f = chi2pdf(x, dof);
+    double next = (f > 0.0 && std::isfinite(f)) ? x - G / f : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (std::abs(next - x) <= 2e-16 * x || hi - lo <= 4e-16 * hi) return next;
+    x = next;
+  }
+  return x;
+}
+
+}  // namespace
+
+double chi2cdf(double x, int dof) {
+  checkDof(dof);
+  if (std::isnan(x)) throw InvalidInputError("chi-square CDF argument x is NaN");
+  if (x <= 0.0) return 0.0;
+  if (x == std::numeric_limits<double>::infinity()) return 1.0;
+  return chi2Tails(x, dof).lower;
+}
+
+double chi2inv(double confidence, int dof) {
+  checkDof(dof);
+  if (!(confidence > 0.0 && confidence < 1.0)) {
+    std::ostringstream s;
+    s << "confidence must be in (0, 1), got " << confidence;
+    throw InvalidInputError(s.str());
+  }
+  // The consistency checks ask for the same (confidence, dof) at every update: remember the last one per thread.
+  thread_local double last_confidence = -1.0, last_quantile = 0.0;
+  thread_local int last_dof = 0;
+  if (confidence != last_confidence || dof != last_dof) {
+    last_quantile = chi2invUncached(confidence, dof);
+    last_confidence = confidence;
+    last_dof = dof;
+  }
+  return last_quantile;
+}
 
 double rmsError(const Mat3& Sigma) { return std::sqrt(std::max(Sigma.trace(), 0.0)); }
 

@@ -21,6 +21,25 @@ double chi2inv3(double confidence);
 /// The 3-dof chi-square CDF.
 double chi2cdf3(double x);
 
+/// Largest number of degrees of freedom chi2cdf / chi2inv accept.
+constexpr int kChi2MaxDof = 100;
+
+/// Chi-square CDF P(chi2_dof <= x) for dof in [1, kChi2MaxDof] (0 for x <= 0, 1 for x = +inf).
+/// It is the regularised lower incomplete gamma P(dof/2, x/2), evaluated with h = x/2, a = dof/2 as
+///   for h < a + 1: the series           e^-h sum_{n>=0} h^(a+n) / Gamma(a+n+1)   (no cancellation near 0);
+///   otherwise:     1 - Q with the finite upper tail
+///                  even dof: Q = e^-h sum_{k < dof/2} h^k / k!
+///                  odd dof:  Q = erfc(sqrt h) + e^-h sum_{k < (dof-1)/2} h^(k+1/2) / Gamma(k+3/2).
+/// Throws InvalidInputError naming the degrees of freedom or x (NaN) when they are out of range.
+double chi2cdf(double x, int dof);
+
+/// Chi-square quantile: x such that P(chi2_dof <= x) = confidence, for dof in [1, kChi2MaxDof].
+/// Newton on the CDF (density x^(a-1) e^(-x/2) / (2^a Gamma(a))) kept inside a bisection bracket; for
+/// confidence > 0.5 it solves the upper tail Q(x) = 1 - confidence instead, so quantiles near 1 keep their
+/// precision. chi2inv(0.95, 6) = 12.591587, chi2inv(0.95, 3) = chi2inv3(0.95) = 7.814728.
+/// Throws InvalidInputError unless confidence is in (0, 1) and dof in [1, kChi2MaxDof].
+double chi2inv(double confidence, int dof);
+
 /// The three figures for one 3-vector error (position in m, or orientation in rad).
 struct ErrorFigures {
   double rms = 0.0;         ///< sqrt(trace Sigma)
