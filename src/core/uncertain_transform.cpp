@@ -234,6 +234,31 @@ UncertainTransform UncertainTransform::fromInternal(const Mat3& R, const Vec3& t
   return fromMessage(R, t, toMessageCovariance(R, cov_internal), bounds_message, bound_sigmas);
 }
 
+UncertainTransform UncertainTransform::fromInternalWithSources(const Mat3& R, const Vec3& t, const Mat6& cov_internal,
+                                                               ErrorSourceList sources) {
+  checkRotation(R, "transform rotation");
+  checkFinite(t, "transform translation");
+  checkCovariance(cov_internal, "transform covariance");
+  for (std::size_t k = 0; k < sources.size(); ++k) {
+    const ErrorSource& s = sources[k];
+    const std::string what = "error source " + std::to_string(k);
+    checkFinite(s.M, what + " M");
+    checkFinite(s.u, what + " u");
+    checkFinite(s.bound, what + " bound");
+    if ((s.bound.array() < 0.0).any()) {
+      std::ostringstream msg;
+      msg << what << " bound must be >= 0: [" << s.bound.transpose() << "]";
+      throw InvalidInputError(msg.str());
+    }
+  }
+  UncertainTransform T{Uninitialized{}};
+  T.R_ = R;
+  T.t_ = t;
+  T.cov_ = cov_internal;
+  T.sources_ = std::move(sources);
+  return T;
+}
+
 Eigen::Isometry3d UncertainTransform::isometry() const {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.linear() = R_;

@@ -303,3 +303,69 @@ TEST(TransformBadInput, RefusedWithANamedField) {
   expectMessage([&] { UncertainTransform::fromMessage(R, Vec3::Zero(), cov, b); }, "bounds");
   expectMessage([&] { UncertainTransform(R, Vec3(0, std::numeric_limits<double>::infinity(), 0)); }, "translation");
 }
+
+TEST(TransformErrorSources, ExplicitSourcesReproduceTheEdgeSourceAndCarryAScalarExactly) {
+  std::mt19937 rng(31);
+  const Mat3 R = randomRotation(rng);
+  const Vec3 t(0.2, -0.1, 0.3);
+  const Mat6 C = randomMessageCovariance(rng, 3e-4, 2e-3);
+  const Vec6 b = 3.0 * C.diagonal().cwiseSqrt();
+  const UncertainTransform T_before(randomRotation(rng), Vec3(0.5, 0.1, -0.2));
+  const UncertainTransform T_after =
+      UncertainTransform::fromMessage(randomRotation(rng), Vec3(-0.1, 0.4, 0.2), randomMessageCovariance(rng, 1e-4, 1e-3));
+
+  // The edge's own source written out, J = P^-1 (M = R^T, u = 0): the same transform as fromMessage.
+  ErrorSourceList edge;
+  edge.push_back(ErrorSource{R.transpose(), Vec3::Zero(), b});
+  const UncertainTransform A = UncertainTransform::fromMessage(R, t, C);
+  const UncertainTransform B = UncertainTransform::fromInternalWithSources(R, t, fromMessageCovariance(R, C), edge);
+  const Vec3 q(0.1, 0.05, -0.2);
+  const PointErrorReport ra = pointErrorReport(T_before * A * T_after, q);
+  const PointErrorReport rb = pointErrorReport(T_before * B * T_after, q);
+  EXPECT_LE((ra.point.covariance - rb.point.covariance).norm(), 1e-15 * ra.point.covariance.norm());
+  EXPECT_LE((ra.point.worst_case_axes - rb.point.worst_case_axes).norm(), 1e-15 * ra.point.worst_case_axes.norm());
+  EXPECT_EQ(B.errorSources().size(), 1u);
+
+  // A scalar rotation error d about the unit axis a at the identity: eta = [a d; 0], |d| <= 2e-3. Source
+  // M = [a, y, a x y] with the bound on dtheta_x only. The worst case of a point x = T_before E q equals
+  // |dx/dd| b = |R_before (a x q)| b per axis, exactly; a box over the three components of a d would be larger.
+  const Vec3 a = Vec3(0.3, -0.5, 0.8).normalized();
+  const Vec3 y = a.unitOrthogonal();
+  Mat3 M;
+  M << a, y, a.cross(y);
+  const double sigma = 2e-3 / 3.0;
+  Mat6 cov = Mat6::Zero();
+  cov.topLeftCorner<3, 3>() = sigma * sigma * a * a.transpose();
+  ErrorSourceList scalar;
+  Vec6 bound = Vec6::Zero();
+  bound[3] = 2e-3;
+  scalar.push_back(ErrorSource{M, Vec3::Zero(), bound});
+  const UncertainTransform E = UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), cov, scalar);
+  const PointErrorReport r = pointErrorReport(T_before * E, q);
+  const Vec3 expected = (T_before.rotation() * a.cross(q)).cwiseAbs() * 2e-3;
+  EXPECT_LE((r.point.worst_case_axes - expected).norm(), 1e-15);
+  const Vec3 sensitivity = T_before.rotation() * a.cross(q);
+  EXPECT_LE((r.point.covariance - sigma * sigma * sensitivity * sensitivity.transpose()).norm(), 1e-18);
+  const Vec3 box = (T_before.rotation() * skew(q)).cwiseAbs() * (a.cwiseAbs() * 2e-3);
+  EXPECT_GT(box.norm(), 1.2 * expected.norm());
+
+  // Bad sources are refused by name.
+  auto expectMessage = [](auto&& f, const std::string& needle) {
+    try {
+      f();
+      ADD_FAILURE() << "no exception, expected one naming " << needle;
+    } catch (const InvalidInputError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  ErrorSourceList bad = scalar;
+  bad[0].bound[3] = -1.0;
+  expectMessage([&] { UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), cov, bad); },
+                "error source 0 bound");
+  bad = scalar;
+  bad[0].M(1, 1) = std::nan("");
+  expectMessage([&] { UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), cov, bad); },
+                "error source 0 M");
+  expectMessage([&] { UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), -cov, scalar); },
+                "covariance");
+}

@@ -171,6 +171,17 @@ class UncertainTransform {
                                          const std::optional<Vec6>& bounds_message = std::nullopt,
                                          double bound_sigmas = kDefaultBoundSigmas);
 
+  /// A transform whose error is given as explicit worst-case sources rather than as one box in its own message
+  /// convention: eta = sum_s J_s m_s with J_s = [0 M_s; M_s skew(u_s) M_s] and |m_s,i| <= bound_s,i (see
+  /// ErrorSource). For an error that is not a box of [dt; dtheta], e.g. a joint reading, a single scalar about or
+  /// along the joint axis a: M_s a rotation with M_s e_x = a, u_s = 0 and the bound on dtheta_x (revolute) or
+  /// dt_x (prismatic) only, which makes the chain's linearised worst case sum |J| b exact.
+  /// cov_internal is the covariance of eta = [alpha; eps] (rad^2, m^2, child frame); the caller keeps it
+  /// consistent with the sources (sum_s J_s Sigma_m,s J_s^T; not checked). Validates R, t, the covariance and
+  /// every source (finite M, u and bounds, bounds >= 0): InvalidInputError naming the field.
+  static UncertainTransform fromInternalWithSources(const Mat3& R, const Vec3& t, const Mat6& cov_internal,
+                                                    ErrorSourceList sources);
+
   const Mat3& rotation() const { return R_; }
   const Vec3& translation() const { return t_; }
   Eigen::Isometry3d isometry() const;
