@@ -18,6 +18,11 @@ set(SURGNAV_ROS_COMPONENTS
 find_package(catkin REQUIRED COMPONENTS ${SURGNAV_ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# Kinematic chains: urdfdom's parser (ROS-free; liburdf-dev's urdf/model.h is ROS and poisoned below) in the
+# core; orocos KDL only as the reference in tests and benchmarks (kdl_parser is ROS: the KDL chain is built
+# from the parsed joints).
+find_package(urdfdom REQUIRED)
+find_package(orocos_kdl REQUIRED)
 
 # Messages and services: every file in msg/ and srv/ is part of the interface.
 file(GLOB SURGNAV_MSG_FILES RELATIVE ${PROJECT_SOURCE_DIR}/msg CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/msg/*.msg)
@@ -38,7 +43,7 @@ catkin_package(
   LIBRARIES surgnav_core
   CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
                  tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_runtime
-  DEPENDS EIGEN3)
+  DEPENDS EIGEN3 urdfdom)
 
 # ---------------------------------------------------------------------------------------------------
 # surgnav_core: ROS-free by build rule. ROS lives in /usr/include on these machines, so leaving the catkin
@@ -52,7 +57,7 @@ add_library(surgnav_core ${SURGNAV_CORE_SOURCES})
 target_include_directories(surgnav_core BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
 target_include_directories(surgnav_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_include_directories(surgnav_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS} ${YAML_CPP_INCLUDE_DIR})
-target_link_libraries(surgnav_core PUBLIC yaml-cpp pthread)
+target_link_libraries(surgnav_core PUBLIC yaml-cpp pthread PRIVATE urdfdom::urdfdom_model)
 set_target_properties(surgnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # The uncertainty propagation is small fixed-size linear algebra on every lookup: -O3 (full unrolling and
 # vectorisation of the 3x3 block loops) roughly halves its cost against the default -O2 of RelWithDebInfo.
@@ -98,7 +103,8 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(surgnav_core_tests PRIVATE
     SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SURGNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/real")
-  target_link_libraries(surgnav_core_tests surgnav_core)
+  target_include_directories(surgnav_core_tests SYSTEM PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+  target_link_libraries(surgnav_core_tests surgnav_core ${orocos_kdl_LIBRARIES})
 
   # test/ros_unit/*.cpp: one gtest binary for the ROS layer that needs no master (message conversions).
   file(GLOB SURGNAV_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros_unit/*.cpp)
@@ -139,6 +145,9 @@ if(benchmark_FOUND)
     else()
       target_link_libraries(${name} surgnav_core ${catkin_LIBRARIES} benchmark::benchmark)
     endif()
+    target_include_directories(${name} SYSTEM PRIVATE ${orocos_kdl_INCLUDE_DIRS})
+    target_link_libraries(${name} ${orocos_kdl_LIBRARIES})
+    target_compile_definitions(${name} PRIVATE SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
     add_dependencies(surgnav_benchmarks ${name})
   endforeach()

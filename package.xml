@@ -29,6 +29,7 @@
   <depend>rosbag</depend>
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
+  <depend>urdfdom</depend>
 
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>rosbash</exec_depend>
@@ -36,6 +37,7 @@
   <test_depend>rostest</test_depend>
   <test_depend>gtest</test_depend>
   <test_depend>benchmark</test_depend>
+  <test_depend>orocos_kdl</test_depend>
   <test_depend>python3-rospy</test_depend>
   <test_depend>python3-rosbag</test_depend>
 </package>
