@@ -1,5 +1,6 @@
 #include "surgnav/core/pivot_calibration.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -23,7 +24,22 @@ struct Fit {
   Vec3 ss_axes = Vec3::Zero();
   int n = 0;
   std::vector<double> dist;  // |r_k| per input pose (used poses only; 0 for the others)
+  std::vector<double> stud;  // s_k = sqrt(r_k^T (I - H_kk)^-1 r_k) per input pose (used poses only)
+  double max_leverage = 0.0; // max over used poses of lambda_max(H_kk)
 };
+
+// Median of a non-empty vector (taken by value: nth_element reorders).
+double median(std::vector<double> v) {
+  const std::size_t n = v.size(), h = n / 2;
+  std::nth_element(v.begin(), v.begin() + h, v.end());
+  const double hi = v[h];
+  if (n % 2 == 1) return hi;
+  return 0.5 * (hi + *std::max_element(v.begin(), v.begin() + h));
+}
+
+// CDF and density of the chi distribution with 3 degrees of freedom.
+double chi3Cdf(double x) { return std::erf(x / std::sqrt(2.0)) - std::sqrt(2.0 / M_PI) * x * std::exp(-0.5 * x * x); }
+double chi3Pdf(double x) { return std::sqrt(2.0 / M_PI) * x * x * std::exp(-0.5 * x * x); }
 
 // trace(A^T B) = 1 + 2 cos(angle between A and B): monotone in the angle, no acos needed to compare.
 inline double traceAtB(const Mat3& A, const Mat3& B) { return A.cwiseProduct(B).sum(); }
@@ -48,12 +64,29 @@ Mat3 reorthonormalize(const Mat3& R) {
 
 }  // namespace
 
+double chi3Median() {
+  static const double m = [] {
+    double x = 1.5;  // Newton on F(x) = 1/2; F is smooth and increasing, converges in a few steps
+    for (int i = 0; i < 50; ++i) {
+      const double dx = (chi3Cdf(x) - 0.5) / chi3Pdf(x);
+      x -= dx;
+      if (std::abs(dx) < 1e-15) break;
+    }
+    return x;
+  }();
+  return m;
+}
+
 PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, const PivotCalibrationOptions& o) {
   const std::size_t N = poses.size();
   if (o.min_poses < 3 || !(o.outlier_sigmas > 0.0) || o.max_outlier_iterations < 0 ||
-      !(o.max_condition_number > 1.0) || !(o.min_angular_spread >= 0.0)) {
-    throw InvalidInputError("pivot calibration options out of range (min_poses >= 3, outlier_sigmas > 0, "
-                            "max_outlier_iterations >= 0, max_condition_number > 1, min_angular_spread >= 0)");
+      !(o.max_condition_number > 1.0) || !(o.min_angular_spread >= 0.0) || !(o.outlier_min_distance >= 0.0)) {
+    std::ostringstream s;
+    s << "pivot calibration options out of range: min_poses " << o.min_poses << " (>= 3), outlier_sigmas "
+      << o.outlier_sigmas << " (> 0), max_outlier_iterations " << o.max_outlier_iterations
+      << " (>= 0), max_condition_number " << o.max_condition_number << " (> 1), min_angular_spread "
+      << o.min_angular_spread << " rad (>= 0), outlier_min_distance " << o.outlier_min_distance << " m (>= 0)";
+    throw InvalidInputError(s.str());
   }
   // Validate and re-orthonormalise.
   std::vector<Mat3> R(N);
@@ -91,7 +124,8 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     }
     if (f.n < o.min_poses) {
       std::ostringstream s;
-      s << "pivot calibration needs at least " << o.min_poses << " poses, " << f.n << " left " << stage;
+      s << "pivot calibration needs at least " << o.min_poses << " poses, " << f.n << " left " << stage << " ("
+        << N - static_cast<std::size_t>(f.n) << " of " << N << " rejected as outliers)";
       throw DegenerateInputError(s.str());
     }
     const double n = f.n;
@@ -146,30 +180,56 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     f.tip = B.householderQr().solve(c);
     f.post = Rbar * f.tip + pbar;
     f.dist.assign(N, 0.0);
+    f.stud.assign(N, 0.0);
+    // Leverage block H_kk = A_k (A^T A)^-1 A_k^T, A_k = [R_k  -I]; Cov(r_k) = sigma^2 (I - H_kk).
+    const Mat3 P11 = f.ata_inv.topLeftCorner<3, 3>(), P12 = f.ata_inv.topRightCorner<3, 3>();
+    const Mat3 P22 = f.ata_inv.bottomRightCorner<3, 3>();
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
       const Vec3 r = R[k] * f.tip + poses[k].p - f.post;
       f.ss += r.squaredNorm();
       f.ss_axes += r.cwiseAbs2();
       f.dist[k] = r.norm();
+      const Mat3 RP12 = R[k] * P12;
+      Mat3 H = R[k] * P11 * R[k].transpose() - RP12 - RP12.transpose() + P22;
+      H = 0.5 * (H + H.transpose());
+      Eigen::SelfAdjointEigenSolver<Mat3> he(Mat3::Identity() - H);
+      // 1 - h_i -> 0 only for a pose that alone determines a direction (an outlier there is invisible);
+      // the floor keeps s_k finite (r_k is ~0 along that direction anyway).
+      const Vec3 q = he.eigenvectors().transpose() * r;
+      double s2 = 0.0;
+      for (int i = 0; i < 3; ++i) s2 += q(i) * q(i) / std::max(he.eigenvalues()(i), 1e-12);
+      f.stud[k] = std::sqrt(s2);
+      f.max_leverage = std::max(f.max_leverage, 1.0 - he.eigenvalues().minCoeff());
     }
     return f;
   };
 
+  // Robust per-component noise estimate of a fit: median of the standardised distances over chi_3's median.
+  auto robustSigma = [&](const Fit& f) {
+    std::vector<double> s;
+    s.reserve(f.n);
+    for (std::size_t k = 0; k < N; ++k)
+      if (res.used[k]) s.push_back(f.stud[k]);
+    return median(std::move(s)) / chi3Median();
+  };
+
   Fit f = fit(res.used, "(all poses)");
+  res.robust_sigma = robustSigma(f);
   if (o.reject_outliers) {
     for (int it = 0; it < o.max_outlier_iterations; ++it) {
-      const double thr = o.outlier_sigmas * std::sqrt(f.ss / f.n);
+      const double thr = std::max(o.outlier_sigmas * std::sqrt(3.0) * res.robust_sigma, o.outlier_min_distance);
       bool any = false;
       for (std::size_t k = 0; k < N; ++k) {
         if (!res.used[k]) continue;
-        if (f.dist[k] > thr) {
+        if (f.stud[k] > thr) {
           res.used[k] = false;
           any = true;
         }
       }
       if (!any) break;
       f = fit(res.used, "after outlier rejection");
+      res.robust_sigma = robustSigma(f);
       res.outlier_iterations = it + 1;
       if (it + 1 == o.max_outlier_iterations) {
         res.warnings.push_back("outlier rejection stopped at the iteration limit (" +
@@ -197,6 +257,14 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
   res.residual_distances.resize(N);
   for (std::size_t k = 0; k < N; ++k) {
     res.residual_distances[k] = (R[k] * f.tip + poses[k].p - f.post).norm();
+  }
+  res.standardized_residuals = f.stud;
+  res.max_leverage = f.max_leverage;
+  if (f.max_leverage > o.leverage_warning) {
+    std::ostringstream s;
+    s << "a pose has leverage " << f.max_leverage << " (limit " << o.leverage_warning
+      << "): an outlier in it is hard to detect; record more poses or a wider fan";
+    res.warnings.push_back(s.str());
   }
   return res;
 }

@@ -1,6 +1,7 @@
 // Pivot calibration: analytic cases, dense-SVD cross-check, Monte Carlo covariance, outliers, gates, real data.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -8,6 +9,7 @@
 #include <sstream>
 #include <string>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 
 #include "surgnav/core/errors.h"
@@ -95,6 +97,19 @@ std::vector<ToolPose> readMatrices(const std::string& path) {
     P.p = 1e-3 * M.topRightCorner<3, 1>();
     poses.push_back(P);
   }
+}
+
+// chi2inv(0.99, 3): the 99 % bound of CONVENTIONS.md section 4 is sqrt(kChi2Inv99_3 * lambda_max(Sigma)).
+constexpr double kChi2Inv99_3 = 11.344867;
+
+double bound99(const Mat3& cov) {
+  return std::sqrt(kChi2Inv99_3 * Eigen::SelfAdjointEigenSolver<Mat3>(cov).eigenvalues().maxCoeff());
+}
+
+// Adds an error of magnitude `magnitude` (m) in a random direction to pose k's position.
+void corrupt(ToolPose& P, double magnitude, std::mt19937& rng) {
+  std::normal_distribution<double> g(0.0, 1.0);
+  P.p += magnitude * Vec3(g(rng), g(rng), g(rng)).normalized();
 }
 
 }  // namespace
@@ -296,4 +311,176 @@ TEST(PivotCalibrationRealData, SksurgeryPivotIsPlausible) {
   EXPECT_GT(r.angular_spread * 180 / M_PI, 20.0);
   EXPECT_LT(r.angular_spread * 180 / M_PI, 60.0);
   EXPECT_GT(r.poses_used, 1000);
+}
+
+TEST(PivotCalibrationOutliers, Chi3MedianIsTheMedian) {
+  const double m = chi3Median();
+  // chi-square(3) median 2.365974 (tables); chi_3 CDF at m is 1/2.
+  EXPECT_NEAR(m * m, 2.365974, 1e-6);
+  EXPECT_NEAR(std::erf(m / std::sqrt(2.0)) - std::sqrt(2.0 / M_PI) * m * std::exp(-0.5 * m * m), 0.5, 1e-14);
+  // The sample median of |N(0, I_3)| (2e5 draws; sd of the median about 0.002).
+  std::mt19937 rng(40);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<double> d(200000);
+  for (double& x : d) x = Vec3(g(rng), g(rng), g(rng)).norm();
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  EXPECT_NEAR(d[d.size() / 2], m, 0.01);
+}
+
+TEST(PivotCalibrationOutliers, StandardizedResidualIsTheLeaveOneOutProduct) {
+  // For least squares the deleted residual of pose k (against the fit without k) is (I - H_kk)^-1 r_k, so
+  // s_k^2 = r_k^T (I - H_kk)^-1 r_k = r_k . r_(k): checked against real leave-one-out refits.
+  std::mt19937 rng(41);
+  const auto poses = makePoses(rng, 12, 0.35, 0.2e-3);
+  PivotCalibrationOptions o;
+  o.reject_outliers = false;
+  o.min_poses = 5;
+  const PivotCalibrationResult r = pivotCalibration(poses, o);
+  for (std::size_t k = 0; k < poses.size(); ++k) {
+    std::vector<ToolPose> others = poses;
+    others.erase(others.begin() + k);
+    const PivotCalibrationResult loo = pivotCalibration(others, o);
+    const Vec3 r_k = poses[k].R * r.tip_offset + poses[k].p - r.pivot_point;
+    const Vec3 r_del = poses[k].R * loo.tip_offset + poses[k].p - loo.pivot_point;
+    const double s = r.standardized_residuals[k];
+    EXPECT_NEAR(s * s, r_k.dot(r_del), 1e-9 * s * s) << "pose " << k;
+    EXPECT_GE(s, r.residual_distances[k]) << "pose " << k;  // (I - H_kk)^-1 >= I
+  }
+  EXPECT_GT(r.max_leverage, 0.0);
+  EXPECT_LT(r.max_leverage, 1.0);
+}
+
+TEST(PivotCalibrationOutliers, OldRmsGateCouldNotFireAtTenPoses) {
+  // Why the gate changed: |r_k| <= sqrt(N) residual_rms for every pose, so "|r_k| > 3 residual_rms" cannot
+  // fire above sqrt(10) = 3.16 at N = 10 whatever the outlier. The brief's case: 0.2 mm noise, 200 mm outlier.
+  std::mt19937 rng(42);
+  auto poses = makePoses(rng, 10, 0.35, 0.2e-3);
+  corrupt(poses[4], 0.2, rng);
+  PivotCalibrationOptions o;
+  o.reject_outliers = false;
+  const PivotCalibrationResult raw = pivotCalibration(poses, o);
+  double worst = 0;
+  for (double d : raw.residual_distances) worst = std::max(worst, d / raw.residual_rms);
+  EXPECT_LE(worst, std::sqrt(10.0) + 1e-12);
+  EXPECT_GT((raw.tip_offset - kTip).norm(), 5e-3);  // the unrejected outlier ruins the tip (mm scale)
+  // The robust gate finds it; with the default min_poses = 10 the 9 poses left are then refused, and the
+  // message says why.
+  try {
+    pivotCalibration(poses);
+    ADD_FAILURE() << "9 poses left after rejection accepted with min_poses 10";
+  } catch (const DegenerateInputError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("9 left after outlier rejection"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("1 of 10 rejected"), std::string::npos) << msg;
+  }
+  o.reject_outliers = true;
+  o.min_poses = 9;
+  const PivotCalibrationResult r = pivotCalibration(poses, o);
+  EXPECT_FALSE(r.used[4]);
+  EXPECT_EQ(r.poses_rejected, 1);
+  EXPECT_LE((r.tip_offset - kTip).norm(), bound99(r.tip_covariance));
+}
+
+TEST(PivotCalibrationOutliers, OutlierMatrixSmallN) {
+  // One outlier at N = 10, 12, 15, 30 and two or three at N = 30, magnitudes 8 sigma .. 1000 sigma (0.2 mm
+  // noise: 1.6 mm .. 200 mm) added to the same noisy poses. Detection is certain only well above the gate of
+  // 5.2 sigma (see the header: at N = 10 an 8 sigma outlier is found in 68 % of the sets, one of 12 sigma in
+  // 97 %, 20 sigma and more in >= 99.8 %), so "rejected" is asserted from 20 sigma at N = 10 and 12 sigma
+  // otherwise (8 sigma too at N = 30); the tip must be inside its 99 % bound in every case.
+  const double sigma = 0.2e-3;
+  struct Case {
+    int n, outliers;
+  };
+  for (const Case c : {Case{10, 1}, Case{12, 1}, Case{15, 1}, Case{30, 1}, Case{30, 2}, Case{30, 3}}) {
+    std::mt19937 rng(500 + 10 * c.n + c.outliers);
+    const auto clean = makePoses(rng, c.n, 0.35, sigma);
+    std::vector<int> bad;
+    for (int j = 0; j < c.outliers; ++j) bad.push_back(1 + 4 * j);
+    PivotCalibrationOptions o;
+    o.min_poses = 6;  // the N = 10 set must survive losing its outlier
+    for (const double mag : {8.0, 12.0, 20.0, 50.0, 100.0, 1000.0}) {
+      auto poses = clean;
+      std::mt19937 dir(7);
+      for (int k : bad) corrupt(poses[k], mag * sigma, dir);
+      const PivotCalibrationResult r = pivotCalibration(poses, o);
+      int found = 0;
+      for (int k : bad) found += !r.used[k];
+      const double err = (r.tip_offset - kTip).norm(), b = bound99(r.tip_covariance);
+      std::printf("[ PIV OUT] N %2d, %d outlier(s) of %6.0f sigma: %d rejected (%d in all), tip error %.3f mm, "
+                  "99%% bound %.3f mm\n", c.n, c.outliers, mag, found, r.poses_rejected, err * 1e3, b * 1e3);
+      EXPECT_LE(err, b) << "N " << c.n << ", " << mag << " sigma";
+      const double certain = c.n == 10 ? 20.0 : (c.n == 30 ? 8.0 : 12.0);
+      if (mag < certain) continue;
+      EXPECT_EQ(found, c.outliers) << "N " << c.n << ", " << mag << " sigma";
+      EXPECT_EQ(r.poses_rejected, c.outliers) << "N " << c.n << ", " << mag << " sigma";
+      // Then the result is the plain fit of the good poses.
+      std::vector<ToolPose> good;
+      for (std::size_t k = 0; k < poses.size(); ++k)
+        if (r.used[k]) good.push_back(poses[k]);
+      PivotCalibrationOptions plain = o;
+      plain.reject_outliers = false;
+      const PivotCalibrationResult g = pivotCalibration(good, plain);
+      EXPECT_LT((r.tip_offset - g.tip_offset).norm(), 1e-12);
+      EXPECT_LT((r.tip_covariance - g.tip_covariance).norm(), 1e-9 * g.tip_covariance.norm());
+    }
+  }
+}
+
+TEST(PivotCalibrationOutliers, DetectionRatesSmallN) {
+  // Monte Carlo detection rate of one outlier (random direction) against the simulated rates of the header.
+  const double sigma = 0.2e-3;
+  PivotCalibrationOptions o;
+  o.min_poses = 6;
+  struct Case {
+    int n;
+    double mag, min_rate;
+  };
+  for (const Case c : {Case{10, 8, 0.60}, Case{10, 12, 0.94}, Case{10, 20, 0.99}, Case{10, 1000, 0.99},
+                       Case{15, 8, 0.85}, Case{30, 8, 0.97}}) {
+    std::mt19937 rng(600 + c.n + static_cast<int>(c.mag));
+    const int trials = 2000;
+    int found = 0, beyond = 0;
+    for (int t = 0; t < trials; ++t) {
+      auto poses = makePoses(rng, c.n, 0.35, sigma);
+      corrupt(poses[0], c.mag * sigma, rng);
+      const PivotCalibrationResult r = pivotCalibration(poses, o);
+      found += !r.used[0];
+      beyond += (r.tip_offset - kTip).norm() > bound99(r.tip_covariance);
+    }
+    const double rate = static_cast<double>(found) / trials, out = static_cast<double>(beyond) / trials;
+    std::printf("[ PIV OUT] N %2d, %5.0f sigma: detected %.4f (limit %.2f), tip beyond 99%% bound %.4f\n", c.n,
+                c.mag, rate, c.min_rate, out);
+    EXPECT_GE(rate, c.min_rate) << "N " << c.n << ", " << c.mag << " sigma";
+    EXPECT_LT(out, 0.03) << "N " << c.n << ", " << c.mag << " sigma";  // 1 % expected, sigma_hat noise adds
+  }
+}
+
+TEST(PivotCalibrationOutliers, CleanDataFalseRejectionRate) {
+  // Clean Gaussian data (0.2 mm per component): the share of good poses rejected stays below 5e-4 (header:
+  // <= 2e-4 measured) and the share of sets losing any pose below 1 % (header: <= 0.6 %, 0.6 % at N = 1000,
+  // where the per-pose rate is the known-sigma 5.9e-6); robust_sigma estimates sigma.
+  const double sigma = 0.2e-3;
+  PivotCalibrationOptions o;
+  o.min_poses = 6;
+  struct Case {
+    int n, sets;
+  };
+  for (const Case c : {Case{10, 10000}, Case{12, 5000}, Case{30, 3000}, Case{100, 1000}, Case{1000, 300}}) {
+    std::mt19937 rng(700 + c.n);
+    long rejected = 0, sets_hit = 0;
+    double sigma_sum = 0;
+    for (int t = 0; t < c.sets; ++t) {
+      const PivotCalibrationResult r = pivotCalibration(makePoses(rng, c.n, 0.35, sigma), o);
+      rejected += r.poses_rejected;
+      sets_hit += r.poses_rejected > 0;
+      sigma_sum += r.robust_sigma;
+    }
+    const double per_pose = static_cast<double>(rejected) / (static_cast<double>(c.sets) * c.n);
+    const double per_set = static_cast<double>(sets_hit) / c.sets, sigma_mean = sigma_sum / c.sets;
+    std::printf("[ PIV FR ] N %4d, %5d clean sets: per-pose false rejection %.2e, sets with any %.4f, mean "
+                "robust sigma %.4f mm\n", c.n, c.sets, per_pose, per_set, sigma_mean * 1e3);
+    EXPECT_LT(per_pose, 5e-4) << "N " << c.n;
+    EXPECT_LT(per_set, c.n == 1000 ? 0.02 : 0.01) << "N " << c.n;  // 300 sets at N = 1000: expect ~2
+    EXPECT_NEAR(sigma_mean / sigma, 1.0, 0.05) << "N " << c.n;
+  }
 }
