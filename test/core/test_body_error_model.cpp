@@ -1,4 +1,5 @@
-// Marker-body pose covariance C = (sum A_k^T C_k^-1 A_k)^-1: analytic case, Monte Carlo, degenerate layouts.
+// Marker-body pose covariance (SVD sandwich and ML): analytic case, Monte Carlo of both fits, isotropy rule,
+// degenerate layouts.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -6,11 +7,14 @@
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
 
 #include "surgnav/core/body_error_model.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/registration.h"
 #include "surgnav/core/rotation.h"
+#include "surgnav/core/sim_scenario.h"
 
 using namespace surgnav;
 
@@ -109,15 +113,191 @@ TEST(BodyErrorModel, MonteCarloAnisotropicTrackerFrame) {
     C.push_back(Ck);
     L.push_back(Ck.llt().matrixL());
   }
-  const BodyErrorModel m = markerBodyErrorModel(b, C, R);
-  double tip_ms = 0;
-  const Mat6 sim = simulateEta(b, R, t, L, true, C, 30000, rng, Vec3(0, -0.15, 0), &tip_ms);
-  const double rel = (sim - m.covariance).norm() / m.covariance.norm();
-  std::printf("[ MC BODY] anisotropic (ML fit): |dC|_F/|C|_F %.4f\n", rel);
-  EXPECT_LT(rel, 0.03);
-  // The anisotropic covariance depends on the orientation.
-  const BodyErrorModel m_other = markerBodyErrorModel(b, C, Mat3::Identity());
-  EXPECT_GT((m_other.covariance - m.covariance).norm() / m.covariance.norm(), 0.05);
+  // Each fit against its own model (this test used to compare the ML fit with the then only, ML, model; the
+  // default is now the SVD sandwich, so the fit type is explicit).
+  for (const BodyFitType fit : {BodyFitType::MaximumLikelihood, BodyFitType::UnweightedSvd}) {
+    const bool ml = fit == BodyFitType::MaximumLikelihood;
+    const BodyErrorModel m = markerBodyErrorModel(b, C, R, fit);
+    EXPECT_EQ(m.fit, fit);
+    double tip_ms = 0;
+    const Mat6 sim = simulateEta(b, R, t, L, ml, C, 30000, rng, Vec3(0, -0.15, 0), &tip_ms);
+    const double rel = (sim - m.covariance).norm() / m.covariance.norm();
+    std::printf("[ MC BODY] anisotropic (%s fit): |dC|_F/|C|_F %.4f\n", toString(fit), rel);
+    EXPECT_LT(rel, 0.03) << toString(fit);
+    // The anisotropic covariance depends on the orientation.
+    const BodyErrorModel m_other = markerBodyErrorModel(b, C, Mat3::Identity(), fit);
+    EXPECT_GT((m_other.covariance - m.covariance).norm() / m.covariance.norm(), 0.05) << toString(fit);
+  }
+}
+
+namespace {
+// Whitened discrepancy |L^-1 S L^-T - I|_F / |I|_F of an empirical covariance S against a model C = L L^T:
+// unit-free (the rad^2 and m^2 blocks count alike); Monte Carlo noise with K draws is about sqrt(7 / K).
+double whitenedError(const Mat6& S, const Mat6& C) {
+  const Eigen::LLT<Mat6> llt(C);
+  const Mat6 Li = llt.matrixL().solve(Mat6::Identity());
+  return (Li * S * Li.transpose() - Mat6::Identity()).norm() / std::sqrt(6.0);
+}
+
+double tipRms(const Mat3& R, const Vec3& t, const BodyErrorModel& m, const Vec3& tip) {
+  return std::sqrt(bodyPoseWithCovariance(R, t, m).transformPoint(tip, Mat3::Zero()).covariance.trace());
+}
+}  // namespace
+
+TEST(BodyErrorModel, DefaultPointerAnisotropicFleBothFitsMonteCarlo) {
+  // The default scene's pointer, FLE sd (0.1, 0.1, 0.3) mm per tracker axis (camera depth z worst), tip at
+  // [0, 0, -0.16] m. The ML covariance (the only model before) under-reports the tip error of the SVD fit that
+  // trackers and the simulator use; the default is now the SVD sandwich. Three orientations: R = I, a tilt, and
+  // R = Ry(71 deg) Rz(19 deg), where the figures of the review (0.577 mm reported, 0.721 mm true; its pose
+  // was not given) occur: 0.579 / 0.719 mm (that orientation was found by a search over rotations).
+  const std::vector<Vec3> b = {Vec3(0, 0, 0), Vec3(0, 0, 0.05), Vec3(0, 0.025, 0.1), Vec3(0, -0.025, 0.135)};
+  const Vec3 tip(0, 0, -0.16);
+  const Vec3 sd(0.1e-3, 0.1e-3, 0.3e-3);
+  const std::vector<Mat3> C(b.size(), Mat3(sd.cwiseAbs2().asDiagonal()));
+  const std::vector<Mat3> L(b.size(), Mat3(sd.asDiagonal()));
+  ASSERT_FALSE(isIsotropicFle(C));
+  const Vec3 t(0.05, -0.02, -1.1);
+  const BodyErrorModel def = markerBodyErrorModel(b, C);
+  EXPECT_EQ(def.fit, BodyFitType::UnweightedSvd);
+  // The ML covariance is the lower bound: sandwich - ML is positive semi-definite.
+  const Mat6 diff = def.covariance - def.information.inverse();
+  EXPECT_GE(Eigen::SelfAdjointEigenSolver<Mat6>(diff).eigenvalues().minCoeff(), -1e-12 * def.covariance.norm());
+
+  struct Pose {
+    const char* name;
+    Mat3 R;
+    double svd_mm, ml_mm;  // model tip RMS (mm), asserted to +-0.002 mm
+  };
+  const Mat3 R_review = rodrigues(Vec3::UnitY(), 71.0 * M_PI / 180) * rodrigues(Vec3::UnitZ(), 19.0 * M_PI / 180);
+  const std::vector<Pose> poses = {{"R = I", Mat3::Identity(), 0.409, 0.364},
+                                   {"tilted", rodrigues(Vec3(0.4, 1.0, -0.3), 0.8), -1, -1},
+                                   {"Ry(71)Rz(19)", R_review, 0.719, 0.579}};
+  std::mt19937 rng(22);
+  const int K = 25000;
+  for (const Pose& pose : poses) {
+    const Mat3& R = pose.R;
+    double rms_model[2], rms_sim[2];
+    Mat6 sims[2], models[2];
+    for (const BodyFitType fit : {BodyFitType::UnweightedSvd, BodyFitType::MaximumLikelihood}) {
+      const int i = fit == BodyFitType::MaximumLikelihood;
+      const BodyErrorModel m = markerBodyErrorModel(b, C, R, fit);
+      double tip_ms = 0;
+      sims[i] = simulateEta(b, R, t, L, i == 1, C, K, rng, tip, &tip_ms);
+      models[i] = m.covariance;
+      rms_model[i] = tipRms(R, t, m, tip);
+      rms_sim[i] = std::sqrt(tip_ms);
+      const double w = whitenedError(sims[i], m.covariance);
+      const double rel = (sims[i] - m.covariance).norm() / m.covariance.norm();
+      std::printf("[ MC BODY] pointer %-18s fit, %-12s: tip RMS model %.4f mm, simulated %.4f mm (%+.2f %%); "
+                  "whitened |dC| %.4f, |dC|_F/|C|_F %.4f\n", toString(fit), pose.name, rms_model[i] * 1e3,
+                  rms_sim[i] * 1e3, 100 * (rms_model[i] / rms_sim[i] - 1), w, rel);
+      EXPECT_NEAR(rms_model[i] / rms_sim[i], 1.0, 0.03) << toString(fit) << ", " << pose.name;
+      EXPECT_LT(w, 0.04) << toString(fit) << ", " << pose.name;
+      EXPECT_LT(rel, 0.04) << toString(fit) << ", " << pose.name;
+    }
+    if (pose.svd_mm > 0) {
+      EXPECT_NEAR(rms_model[0] * 1e3, pose.svd_mm, 0.002) << pose.name;
+      EXPECT_NEAR(rms_model[1] * 1e3, pose.ml_mm, 0.002) << pose.name;
+    }
+    // The default reports the SVD fit's figure.
+    EXPECT_NEAR(tipRms(R, t, markerBodyErrorModel(b, C, R), tip), rms_model[0], 1e-15) << pose.name;
+    // Each model is wrong for the other fit, and the check tells them apart.
+    EXPECT_GT(whitenedError(sims[0], models[1]), 0.15) << pose.name;
+    EXPECT_GT(rms_sim[0] / rms_model[1], 1.1) << pose.name;  // the ML figure under-reports the SVD fit
+  }
+}
+
+TEST(BodyErrorModel, SimulatorFitMatchesTheDefaultModel) {
+  // The simulated tracker (sim::MarkerPoseSimulator, unweighted SVD) with the anisotropic pointer FLE: its pose
+  // error is the default (SVD sandwich) model's, not the ML one's.
+  const std::vector<Vec3> b = {Vec3(0, 0, 0), Vec3(0, 0, 0.05), Vec3(0, 0.025, 0.1), Vec3(0, -0.025, 0.135)};
+  const Vec3 sd(0.1e-3, 0.1e-3, 0.3e-3), tip(0, 0, -0.16);
+  const std::vector<Mat3> C(b.size(), Mat3(sd.cwiseAbs2().asDiagonal()));
+  const sim::MarkerPoseSimulator simulator(b, C);
+  const sim::SimPose T{rodrigues(Vec3::UnitY(), 71.0 * M_PI / 180) * rodrigues(Vec3::UnitZ(), 19.0 * M_PI / 180),
+                       Vec3(0.05, -0.02, -1.1)};
+  std::mt19937 rng(24);
+  const int K = 20000;
+  Mat6 S = Mat6::Zero();
+  double ss = 0;
+  for (int k = 0; k < K; ++k) {
+    const sim::SimPose Te = simulator.measure(T, rng);
+    Vec6 eta;
+    eta << logSO3(Te.R.transpose() * T.R), Te.R.transpose() * (T.t - Te.t);
+    S += eta * eta.transpose();
+    ss += (Te * tip - T * tip).squaredNorm();
+  }
+  S /= K;
+  const BodyErrorModel svd = markerBodyErrorModel(b, C, T.R);
+  const BodyErrorModel ml = markerBodyErrorModel(b, C, T.R, BodyFitType::MaximumLikelihood);
+  const double rms_sim = std::sqrt(ss / K), rms_svd = tipRms(T.R, T.t, svd, tip), rms_ml = tipRms(T.R, T.t, ml, tip);
+  std::printf("[ MC BODY] simulator: tip RMS simulated %.4f mm, default model %.4f mm, ML model %.4f mm; whitened "
+              "|dC| default %.4f, ML %.4f\n", rms_sim * 1e3, rms_svd * 1e3, rms_ml * 1e3,
+              whitenedError(S, svd.covariance), whitenedError(S, ml.covariance));
+  EXPECT_NEAR(rms_svd / rms_sim, 1.0, 0.03);
+  EXPECT_LT(whitenedError(S, svd.covariance), 0.04);
+  EXPECT_GT(whitenedError(S, ml.covariance), 0.15);
+}
+
+TEST(BodyErrorModel, IsotropicFleBothFitsAgree) {
+  const auto b = toolMarkers();
+  const double fle = 0.25e-3, s2 = fle * fle / 3;
+  const std::vector<Mat3> C(b.size(), s2 * Mat3::Identity());
+  ASSERT_TRUE(isIsotropicFle(C));
+  const BodyErrorModel iso = markerBodyErrorModel(b, fle);
+  for (const Mat3& R : {Mat3(Mat3::Identity()), rodrigues(Vec3(1, -2, 0.5), 2.5)}) {
+    const BodyErrorModel svd = markerBodyErrorModel(b, C, R, BodyFitType::UnweightedSvd);
+    const BodyErrorModel ml = markerBodyErrorModel(b, C, R, BodyFitType::MaximumLikelihood);
+    EXPECT_LT((svd.covariance - ml.covariance).norm(), 1e-10 * ml.covariance.norm());
+    EXPECT_LT((svd.covariance - iso.covariance).norm(), 1e-10 * iso.covariance.norm());
+    EXPECT_LT((svd.information - ml.information).norm(), 1e-12 * ml.information.norm());
+    EXPECT_NEAR(svd.condition_number, ml.condition_number, 1e-9 * ml.condition_number);
+  }
+}
+
+TEST(BodyErrorModel, IsotropyRule) {
+  const double c = 0.25e-3 * 0.25e-3 / 3;  // ~2e-8 m^2
+  std::vector<Mat3> C(4, c * Mat3::Identity());
+  EXPECT_TRUE(isIsotropicFle(C));
+  EXPECT_TRUE(isIsotropicFle({c * Mat3::Identity()}, 1e-15));
+  // Within the default 1e-6: rounding of a text file; beyond it: real anisotropy or unequal markers.
+  C[1](2, 2) *= 1 + 1e-9;
+  EXPECT_TRUE(isIsotropicFle(C));
+  C[1](2, 2) = c * (1 + 1e-5);
+  EXPECT_FALSE(isIsotropicFle(C));
+  EXPECT_TRUE(isIsotropicFle(C, 1e-4));
+  C = std::vector<Mat3>(4, c * Mat3::Identity());
+  C[2] *= 1.01;  // each isotropic, markers unequal
+  EXPECT_FALSE(isIsotropicFle(C, 1e-3));
+  C = std::vector<Mat3>(4, c * Mat3::Identity());
+  C[0](0, 1) = C[0](1, 0) = 0.01 * c;  // correlated axes
+  EXPECT_FALSE(isIsotropicFle(C, 1e-3));
+  EXPECT_TRUE(isIsotropicFle(C, 0.02));
+  EXPECT_FALSE(isIsotropicFle(std::vector<Mat3>(4, Mat3(Vec3(c, c, 9 * c).asDiagonal())), 1e-3));
+  EXPECT_FALSE(isIsotropicFle(std::vector<Mat3>(4, Mat3::Zero())));
+  C = std::vector<Mat3>(4, c * Mat3::Identity());
+  C[3](1, 1) = std::nan("");
+  EXPECT_FALSE(isIsotropicFle(C));
+  EXPECT_THROW(isIsotropicFle({}), InvalidInputError);
+  EXPECT_THROW(isIsotropicFle(std::vector<Mat3>(4, c * Mat3::Identity()), -1.0), InvalidInputError);
+  // What the tolerance buys: covariances within rel_tol of c I give a pose covariance within a small multiple
+  // of rel_tol of the isotropic one, for both fits and any orientation.
+  const double tol = 1e-3;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const auto b = toolMarkers();
+  C.clear();
+  for (std::size_t k = 0; k < b.size(); ++k) {
+    Mat3 E;
+    for (int i = 0; i < 9; ++i) E(i / 3, i % 3) = u(rng);
+    C.push_back(c * Mat3::Identity() + 0.5 * tol * c * (E + E.transpose()) / 2);
+  }
+  ASSERT_TRUE(isIsotropicFle(C, tol));
+  const BodyErrorModel iso = markerBodyErrorModel(b, std::sqrt(3 * c));
+  for (const BodyFitType fit : {BodyFitType::UnweightedSvd, BodyFitType::MaximumLikelihood}) {
+    const BodyErrorModel m = markerBodyErrorModel(b, C, rodrigues(Vec3(0.2, 1, 0.3), 1.3), fit);
+    EXPECT_LT((m.covariance - iso.covariance).norm() / iso.covariance.norm(), 10 * tol) << toString(fit);
+  }
 }
 
 TEST(BodyErrorModel, DegenerateAndInvalidLayoutsAreRefused) {
