@@ -163,6 +163,13 @@ bool validFrameName(const std::string& name) {
   });
 }
 
+/// An OpenIGTLink device name the bridge can send: 1..20 of [A-Za-z0-9_] (the header has 20 bytes).
+bool validIgtlName(const std::string& name) {
+  if (name.empty() || name.size() > kMaxIgtlNameLength) return false;
+  return std::all_of(name.begin(), name.end(),
+                     [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
+}
+
 bool validWatchName(const std::string& name) {
   if (name.empty() || !std::isalpha(static_cast<unsigned char>(name.front()))) return false;
   return std::all_of(name.begin(), name.end(),
@@ -454,6 +461,10 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
     if (!w.point.allFinite()) ctx.fail(entry, "point must be finite");
     if (!std::isfinite(w.rate) || w.rate < 0.0) ctx.fail(entry, "rate must be >= 0 Hz, got " + std::to_string(w.rate));
     if (w.mode == WatchMode::Rate && !(w.rate > 0.0)) ctx.fail(entry, "mode rate needs 'rate' > 0 (Hz)");
+    if (!w.igtl_name.empty() && !validIgtlName(w.igtl_name)) {
+      ctx.fail(entry, "invalid igtl_name '" + w.igtl_name + "' (" + std::to_string(w.igtl_name.size()) +
+                          " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])");
+    }
   }
   // Edge values (re-checked here so that a scene modified in code is checked too).
   for (const auto& b : s.tracked_bodies) {
@@ -604,7 +615,7 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
     WatchConfig wc;
     wc.name = getString(ctx, w, "name", entry, true);
     entry = "watch '" + wc.name + "'";
-    checkKeys(ctx, w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate"});
+    checkKeys(ctx, w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate", "igtl_name"});
     wc.target = getString(ctx, w, "target", entry, true);
     wc.source = getString(ctx, w, "source", entry, true);
     wc.point = getVec3(ctx, w, "point", entry, Vec3::Zero());
@@ -622,6 +633,15 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
     wc.rate = getDouble(ctx, w, "rate", entry, 0.0);
     if (wc.rate < 0.0) ctx.fail(entry, "rate must be >= 0 Hz, got " + w["rate"].Scalar(), w["rate"]);
     if (wc.mode == WatchMode::Rate && !(wc.rate > 0.0)) ctx.fail(entry, "mode rate needs 'rate' > 0 (Hz)", w);
+    if (w["igtl_name"].IsDefined()) {
+      // Present but empty (igtl_name: "") is a mistake, not "use the default".
+      wc.igtl_name = getString(ctx, w, "igtl_name", entry, false);
+      if (!validIgtlName(wc.igtl_name)) {
+        ctx.fail(entry, "invalid igtl_name '" + wc.igtl_name + "' (" + std::to_string(wc.igtl_name.size()) +
+                            " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])",
+                 w["igtl_name"]);
+      }
+    }
     s.watches.push_back(std::move(wc));
   }
 
@@ -687,7 +707,8 @@ std::string describeScene(const SceneConfig& s) {
   for (const auto& w : s.watches) {
     o << "  watch " << w.name << ": " << w.source << " in " << w.target << " at [" << w.point.transpose()
       << "] m, confidence " << w.confidence << ", "
-      << (w.mode == WatchMode::OnUpdate ? "on_update" : "rate " + std::to_string(w.rate) + " Hz") << "\n";
+      << (w.mode == WatchMode::OnUpdate ? "on_update" : "rate " + std::to_string(w.rate) + " Hz")
+      << (w.igtl_name.empty() ? "" : ", igtl_name " + w.igtl_name) << "\n";
   }
   o << "  calibration_file: " << (s.calibration_file.empty() ? "(none)" : s.calibration_file)
     << ", bound_sigmas " << s.bound_sigmas;

@@ -48,6 +48,9 @@
 //       confidence: 0.95         # in (0, 1)
 //       mode: on_update          # on_update | rate
 //       rate: 0                  # Hz; required > 0 for mode rate; with on_update, > 0 = also at this rate
+//       igtl_name: PointerTipToCt  # OpenIGTLink device name (surgnav_igtl_bridge, doc/slicer.md): 1..20 of
+//                                  # [A-Za-z0-9_]; default CamelCase <Source>To<Target>, refused by the
+//                                  # bridge when that is longer than 20
 //   calibration_file: ~/.ros/surgnav/calibration.yaml   # "" = no persistence; "~/" = $HOME; a relative
 //                                                       # path is relative to the scene file's directory
 //   bound_sigmas: 3              # k in b_i = k sigma_i (CONVENTIONS.md section 4), > 0
@@ -135,7 +138,12 @@ struct WatchConfig {
   double confidence = 0.95;   ///< in (0, 1)
   WatchMode mode = WatchMode::OnUpdate;
   double rate = 0.0;          ///< Hz; > 0 for Rate; with OnUpdate, > 0 means also publish at this rate
+  /// OpenIGTLink device name of the watch's TRANSFORM (1..20 of [A-Za-z0-9_]); empty = the bridge's default.
+  std::string igtl_name;
 };
+
+/// Longest OpenIGTLink device name (the header's 20-byte field).
+constexpr std::size_t kMaxIgtlNameLength = 20;
 
 struct InterpolationConfig {
   double max_gap = 0.5;                    ///< s
