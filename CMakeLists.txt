@@ -70,13 +70,36 @@ if(SURGNAV_ROS_SOURCES)
   endif()
 endif()
 
-# Every src/*.cpp is an executable of the same name (surgnav_node, surgnav_example, ...).
+# ---------------------------------------------------------------------------------------------------
+# surgnav_igtl: the OpenIGTLink server for 3D Slicer (igtl_server.cpp: OpenIGTLink and the standard library
+# only, compiled against the ROS poison headers) and its ROS glue (igtl_bridge.cpp), doc/slicer.md.
+# libopenigtlink-dev (1.11) installs a config file that sets variables only (no imported target); its
+# UseOpenIGTLink.cmake re-imports the library's own compiler flags and is not used.
+find_package(OpenIGTLink REQUIRED NO_MODULE)
+find_library(SURGNAV_OPENIGTLINK_LIBRARY NAMES ${OpenIGTLink_LIBRARIES} HINTS ${OpenIGTLink_LIBRARY_DIRS})
+if(NOT SURGNAV_OPENIGTLINK_LIBRARY)
+  message(FATAL_ERROR "OpenIGTLink ${OpenIGTLink_VERSION_MAJOR}.${OpenIGTLink_VERSION_MINOR}: library "
+                      "'${OpenIGTLink_LIBRARIES}' not found in ${OpenIGTLink_LIBRARY_DIRS} (apt-get install libopenigtlink-dev)")
+endif()
+file(GLOB SURGNAV_IGTL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/igtl/*.cpp)
+add_library(surgnav_igtl ${SURGNAV_IGTL_SOURCES})
+target_include_directories(surgnav_igtl PUBLIC ${PROJECT_SOURCE_DIR}/include)
+target_include_directories(surgnav_igtl SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS} ${catkin_INCLUDE_DIRS})
+target_link_libraries(surgnav_igtl PUBLIC surgnav_ros ${SURGNAV_OPENIGTLINK_LIBRARY} pthread)
+add_dependencies(surgnav_igtl ${PROJECT_NAME}_generate_messages_cpp)
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/igtl/igtl_server.cpp PROPERTIES
+  INCLUDE_DIRECTORIES ${SURGNAV_ROS_POISON_DIR})
+
+# Every src/*.cpp is an executable of the same name (surgnav_node, surgnav_example, ...); the OpenIGTLink
+# bridge also links surgnav_igtl.
 file(GLOB SURGNAV_EXECUTABLE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})
   target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
-  if(TARGET surgnav_ros)
+  if(name STREQUAL "surgnav_igtl_bridge")
+    target_link_libraries(${name} surgnav_igtl)
+  elseif(TARGET surgnav_ros)
     target_link_libraries(${name} surgnav_ros)
   else()
     target_link_libraries(${name} surgnav_core ${catkin_LIBRARIES})
@@ -109,6 +132,15 @@ if(CATKIN_ENABLE_TESTING)
     target_link_libraries(surgnav_ros_unit_tests surgnav_ros)
   endif()
 
+  # test/igtl/*.cpp: one gtest binary for the OpenIGTLink server, no ROS master (and no ROS header: poison).
+  file(GLOB SURGNAV_IGTL_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/igtl/*.cpp)
+  if(SURGNAV_IGTL_TEST_SOURCES)
+    catkin_add_gtest(surgnav_igtl_tests ${SURGNAV_IGTL_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+      WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    target_include_directories(surgnav_igtl_tests BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+    target_link_libraries(surgnav_igtl_tests surgnav_igtl)
+  endif()
+
   find_package(rostest REQUIRED)
   file(GLOB SURGNAV_ROSTESTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros/*.test)
   foreach(launch_file ${SURGNAV_ROSTESTS})
@@ -117,6 +149,9 @@ if(CATKIN_ENABLE_TESTING)
       add_rostest_gtest(${name} test/ros/${name}.test test/ros/${name}.cpp)
       target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
       target_link_libraries(${name} surgnav_ros ${catkin_LIBRARIES})
+      if(name MATCHES "^igtl_")
+        target_link_libraries(${name} surgnav_igtl)
+      endif()
       target_compile_definitions(${name} PRIVATE SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
     else()
       add_rostest(test/ros/${name}.test)

@@ -29,6 +29,9 @@
   <depend>rosbag</depend>
   <depend>eigen</depend>
   <depend>yaml-cpp</depend>
+  <!-- OpenIGTLink (surgnav_igtl_bridge, the 3D Slicer link): Debian's libopenigtlink-dev (1.11). rosdep has no
+       key for it (none in rosdistro's rosdep/base.yaml), so it is not declared here, where `rosdep install`
+       would fail on it: scripts/install_deps.sh installs it. -->
 
   <exec_depend>roslaunch</exec_depend>
   <exec_depend>rosbash</exec_depend>

@@ -5,7 +5,7 @@ packages=(
   build-essential cmake catkin
   ros-core-dev libtf2-ros-dev libtf2-eigen-dev libtf2-geometry-msgs-dev librostest-dev python3-rostest
   librosbag-dev python3-rosbag ros-geometry-msgs python3-geometry-msgs libvisualization-msgs-dev
-  libdiagnostic-msgs-dev libstd-srvs-dev libeigen3-dev libyaml-cpp-dev
+  libdiagnostic-msgs-dev libstd-srvs-dev libeigen3-dev libyaml-cpp-dev libopenigtlink-dev
   libgtest-dev googletest libbenchmark-dev python3-matplotlib python3-numpy python3-yaml
   rosbash python3-rospy python3-rospkg python3-std-msgs python3-std-srvs python3-diagnostic-msgs
 )
