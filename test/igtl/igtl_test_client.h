@@ -86,6 +86,12 @@ class Client {
     return 0;
   }
 
+  /// A message whose body did not decode (or failed its CRC) is returned with type "BAD <type>".
+  static std::optional<Received> bad(Received m) {
+    m.type = "BAD " + m.type;
+    return m;
+  }
+
   std::optional<Received> receive(double timeout_s = 3.0) {
     const auto deadline = after(timeout_s);
     igtl::MessageHeader::Pointer header = igtl::MessageHeader::New();
@@ -107,15 +113,15 @@ class Client {
     };
     if (m.type == "TRANSFORM") {
       igtl::TransformMessage::Pointer t = igtl::TransformMessage::New();
-      if (!body(t)) return {};
+      if (!body(t)) return bad(m);
       t->GetMatrix(m.matrix);
     } else if (m.type == "STRING") {
       igtl::StringMessage::Pointer s = igtl::StringMessage::New();
-      if (!body(s)) return {};
+      if (!body(s)) return bad(m);
       m.text = s->GetString();
     } else if (m.type == "POINT") {
       igtl::PointMessage::Pointer p = igtl::PointMessage::New();
-      if (!body(p)) return {};
+      if (!body(p)) return bad(m);
       for (int i = 0; i < p->GetNumberOfPointElement(); ++i) {
         igtl::PointElement::Pointer e;
         p->GetPointElement(i, e);
@@ -124,8 +130,9 @@ class Client {
         m.positions_mm.push_back(x);
         m.names.push_back(e->GetName());
       }
-    } else {
-      return {};
+    } else {  // not ours: skip the body to stay in step
+      std::vector<unsigned char> skip(static_cast<std::size_t>(header->GetBodySizeToRead()));
+      if (read(skip.data(), skip.size(), deadline) != 0) return {};
     }
     return m;
   }

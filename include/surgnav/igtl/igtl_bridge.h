@@ -1,0 +1,82 @@
+// surgnav_igtl_bridge: the navigation scene to 3D Slicer over OpenIGTLink (doc/slicer.md).
+//
+// Subscribes /<navigation_node>/error_bounds (surgnav/ErrorBound) and /tf_static; serves IgtlServer clients:
+// - each VALID watch as a TRANSFORM named by its device name (the scene's igtl_name, default CamelCase
+//   <Source>To<Target>): T_target_source with the translation in millimetres, header timestamp = the pose's
+//   stamp; plus a STRING "<first 15 characters of the device name>Error" with
+//   "status=OK rms_mm=... bound_mm=... worst_mm=..." (the ErrorBound's rms, bound and worst_case in mm);
+// - an INVALID watch: no TRANSFORM (Slicer would keep showing the last pose as if current), only the STRING
+//   "status=<STATUS> message=<the ErrorBound's message>";
+//   both at most `rate` Hz per watch, a change of validity or status always at once;
+// - every static edge of /tf_static, on change and to every client that connects later (latched), as the
+//   TRANSFORM <Child>To<Parent> (T_parent_child, mm), e.g. CtToPatientRef;
+// - POINT lists from clients on ~igtl/points (surgnav/IgtlPoints, metres, frame ~points_frame).
+// Parameters (private): scene (required, the node's scene file), navigation_node (default "surgnav"),
+// igtl_port (default 18944; 0 = any free port, the bound one is set as ~bound_port), rate (Hz, > 0,
+// default 50), points_frame (default "ct").
+#pragma once
+
+#include <chrono>
+#include <map>
+#include <memory>
+#include <set>
+#include <string>
+
+#include <ros/ros.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include "surgnav/ErrorBound.h"
+#include "surgnav/core/scene_config.h"
+#include "surgnav/igtl/igtl_server.h"
+
+namespace surgnav {
+
+/// "pointer_tip" -> "PointerTip": each part between '_', '/', '-', '.' capitalised, the separators dropped
+/// (a leading '/' of a tf frame id is ignored).
+std::string igtlCamelCase(const std::string& frame);
+/// The watch's TRANSFORM device name: igtl_name, or CamelCase <Source>To<Target>. Throws ConfigError naming
+/// the watch when the default is longer than 20 characters (never truncated).
+std::string igtlWatchDeviceName(const WatchConfig& watch);
+/// The watch's STRING device name: the first 15 characters of its device name + "Error" (<= 20).
+std::string igtlErrorDeviceName(const std::string& device_name);
+/// The STRING text of an ErrorBound: "status=OK rms_mm=0.712 bound_mm=1.630 worst_mm=2.954" when valid,
+/// "status=STALE message=..." otherwise (message last: it runs to the end of the text).
+std::string igtlErrorText(const ErrorBound& msg);
+/// A ROS time as the wire's stamp (negative or zero times map to 0).
+IgtlStamp toIgtlStamp(const ros::Time& t);
+
+class IgtlBridge {
+ public:
+  IgtlBridge(ros::NodeHandle nh, ros::NodeHandle pnh);
+
+  /// Reads the parameters and the scene, checks every device name, starts the server, subscribes and
+  /// advertises. Throws ConfigError (naming the parameter or watch) or IgtlServerError (port).
+  void initialize();
+
+ private:
+  struct WatchState {
+    std::string device, error_device;
+    bool sent_any = false, last_valid = false;
+    std::string last_status;
+    std::chrono::steady_clock::time_point next_due{};
+  };
+
+  void onErrorBound(const ErrorBound::ConstPtr& msg);
+  void onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg);
+  void onPoints(const IgtlPointList& list);
+  /// The per-watch rate limit: true when a message may go out now (a change always may).
+  bool admit(WatchState& state, bool changed);
+
+  ros::NodeHandle nh_, pnh_;
+  SceneConfig scene_;
+  double rate_ = 50.0;
+  std::string points_frame_ = "ct";
+  std::map<std::string, WatchState> watches_;             // by watch name
+  std::map<std::string, geometry_msgs::Transform> sent_static_;  // by "parent\nchild"
+  std::set<std::string> warned_;                          // one warning per unknown watch / unsendable edge
+  std::unique_ptr<IgtlServer> server_;
+  ros::Subscriber error_bounds_sub_, tf_static_sub_;
+  ros::Publisher points_pub_;
+};
+
+}  // namespace surgnav

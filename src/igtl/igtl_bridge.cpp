@@ -1,0 +1,233 @@
+// surgnav_igtl_bridge's ROS glue (see igtl_bridge.h). Callbacks run on one spinner thread; only onPoints
+// runs on a server thread, and it touches nothing but a publisher (thread-safe in roscpp).
+#include "surgnav/igtl/igtl_bridge.h"
+
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+
+#include <Eigen/Geometry>
+
+#include "surgnav/IgtlPoints.h"
+#include "surgnav/core/errors.h"
+
+namespace surgnav {
+
+namespace {
+
+IgtlRigid toRigid(const geometry_msgs::Transform& T) {
+  const Eigen::Quaterniond q(T.rotation.w, T.rotation.x, T.rotation.y, T.rotation.z);
+  const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
+  IgtlRigid out;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) out.rotation[3 * r + c] = R(r, c);
+  out.translation = {{T.translation.x, T.translation.y, T.translation.z}};
+  return out;
+}
+
+bool allFinite(const geometry_msgs::Transform& T) {
+  return std::isfinite(T.translation.x) && std::isfinite(T.translation.y) && std::isfinite(T.translation.z) &&
+         std::isfinite(T.rotation.x) && std::isfinite(T.rotation.y) && std::isfinite(T.rotation.z) &&
+         std::isfinite(T.rotation.w);
+}
+
+bool same(const geometry_msgs::Transform& a, const geometry_msgs::Transform& b) {
+  return a.translation.x == b.translation.x && a.translation.y == b.translation.y &&
+         a.translation.z == b.translation.z && a.rotation.x == b.rotation.x && a.rotation.y == b.rotation.y &&
+         a.rotation.z == b.rotation.z && a.rotation.w == b.rotation.w;
+}
+
+std::string stripSlash(const std::string& frame) { return !frame.empty() && frame[0] == '/' ? frame.substr(1) : frame; }
+
+}  // namespace
+
+std::string igtlCamelCase(const std::string& frame) {
+  std::string out;
+  bool start = true;
+  for (const char ch : stripSlash(frame)) {
+    if (ch == '_' || ch == '/' || ch == '-' || ch == '.') {
+      start = true;
+      continue;
+    }
+    out += start ? static_cast<char>(std::toupper(static_cast<unsigned char>(ch))) : ch;
+    start = false;
+  }
+  return out;
+}
+
+std::string igtlWatchDeviceName(const WatchConfig& watch) {
+  if (!watch.igtl_name.empty()) return watch.igtl_name;
+  const std::string name = igtlCamelCase(watch.source) + "To" + igtlCamelCase(watch.target);
+  if (name.size() > kMaxIgtlNameLength) {
+    throw ConfigError("watch '" + watch.name + "': the default OpenIGTLink device name '" + name + "' has " +
+                      std::to_string(name.size()) + " characters (max " + std::to_string(kMaxIgtlNameLength) +
+                      "): set igtl_name (1..20 of [A-Za-z0-9_]) for this watch in the scene");
+  }
+  return name;
+}
+
+std::string igtlErrorDeviceName(const std::string& device_name) { return device_name.substr(0, 15) + "Error"; }
+
+std::string igtlErrorText(const ErrorBound& msg) {
+  if (!msg.valid) return "status=" + msg.status + " message=" + msg.message;
+  char text[160];
+  std::snprintf(text, sizeof text, "status=%s rms_mm=%.3f bound_mm=%.3f worst_mm=%.3f", msg.status.c_str(),
+                msg.rms * 1e3, msg.bound * 1e3, msg.worst_case * 1e3);
+  return text;
+}
+
+IgtlStamp toIgtlStamp(const ros::Time& t) {
+  IgtlStamp s;
+  s.sec = t.sec;
+  s.nsec = t.nsec;
+  return s;
+}
+
+IgtlBridge::IgtlBridge(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
+
+void IgtlBridge::initialize() {
+  std::string scene_path;
+  if (!pnh_.getParam("scene", scene_path) || scene_path.empty()) {
+    throw ConfigError("parameter '" + pnh_.resolveName("scene") + "' (path of the scene YAML) is not set");
+  }
+  scene_ = loadSceneConfigFile(scene_path);
+  std::string node = "surgnav";
+  pnh_.param("navigation_node", node, node);
+  int port = 18944;
+  pnh_.param("igtl_port", port, port);
+  if (port < 0 || port > 65535) {
+    throw ConfigError("parameter '" + pnh_.resolveName("igtl_port") + "' must be in 0..65535, got " + std::to_string(port));
+  }
+  pnh_.param("rate", rate_, rate_);
+  if (!std::isfinite(rate_) || !(rate_ > 0.0)) {
+    throw ConfigError("parameter '" + pnh_.resolveName("rate") + "' must be > 0 Hz, got " + std::to_string(rate_));
+  }
+  pnh_.param("points_frame", points_frame_, points_frame_);
+
+  // Device names: checked before anything is served, so a bad scene stops the bridge at start.
+  std::map<std::string, std::string> owner;  // device name -> watch
+  for (const WatchConfig& w : scene_.watches) {
+    WatchState state;
+    state.device = igtlWatchDeviceName(w);
+    state.error_device = igtlErrorDeviceName(state.device);
+    for (const std::string& d : {state.device, state.error_device}) {
+      if (owner.count(d)) {
+        throw ConfigError("watch '" + w.name + "': OpenIGTLink device name '" + d + "' is already used by watch '" +
+                          owner[d] + "': give one of them another igtl_name");
+      }
+      owner[d] = w.name;
+    }
+    ROS_INFO_STREAM("surgnav_igtl_bridge: watch '" << w.name << "' (" << w.source << " in " << w.target
+                                                   << ") -> TRANSFORM '" << state.device << "', STRING '"
+                                                   << state.error_device << "'");
+    watches_[w.name] = state;
+  }
+
+  IgtlServer::Options options;
+  options.port = port;
+  options.on_points = [this](const IgtlPointList& list) { onPoints(list); };
+  options.log = [](IgtlServer::LogLevel level, const std::string& text) {
+    if (level == IgtlServer::LogLevel::Info) {
+      ROS_INFO_STREAM("surgnav_igtl_bridge: " << text);
+    } else if (level == IgtlServer::LogLevel::Warn) {
+      ROS_WARN_STREAM("surgnav_igtl_bridge: " << text);
+    } else {
+      ROS_ERROR_STREAM("surgnav_igtl_bridge: " << text);
+    }
+  };
+  points_pub_ = pnh_.advertise<IgtlPoints>("igtl/points", 10);
+  server_ = std::make_unique<IgtlServer>(options);
+  pnh_.setParam("bound_port", server_->port());
+  ROS_INFO_STREAM("surgnav_igtl_bridge: OpenIGTLink server on port " << server_->port() << ", " << watches_.size()
+                                                                     << " watches of '" << scene_path << "' at <= "
+                                                                     << rate_ << " Hz each, from /" << node
+                                                                     << "/error_bounds");
+  error_bounds_sub_ = nh_.subscribe("/" + node + "/error_bounds", 100, &IgtlBridge::onErrorBound, this,
+                                    ros::TransportHints().tcpNoDelay());
+  tf_static_sub_ = nh_.subscribe("/tf_static", 10, &IgtlBridge::onTfStatic, this);
+}
+
+bool IgtlBridge::admit(WatchState& state, bool changed) {
+  const auto now = std::chrono::steady_clock::now();
+  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(1.0 / rate_));
+  if (!changed && now < state.next_due) return false;
+  // next_due stays within one period of now: a change restarts the period; otherwise a credit of one period
+  // at most (60 Hz input under a 50 Hz limit gives 50 Hz, not 30).
+  state.next_due = changed || now - state.next_due > period ? now + period : state.next_due + period;
+  return true;
+}
+
+void IgtlBridge::onErrorBound(const ErrorBound::ConstPtr& msg) {
+  const auto it = watches_.find(msg->name);
+  if (it == watches_.end()) {
+    if (warned_.insert("watch " + msg->name).second) {
+      ROS_WARN_STREAM("surgnav_igtl_bridge: ErrorBound of watch '" << msg->name
+                                                                  << "', which the bridge's scene does not have: ignored");
+    }
+    return;
+  }
+  WatchState& s = it->second;
+  const bool valid = msg->valid && allFinite(msg->transform);
+  // Not the message text: it carries the age of the stale edge, new in every message.
+  const bool changed = !s.sent_any || valid != s.last_valid || msg->status != s.last_status;
+  if (!admit(s, changed)) return;
+  s.sent_any = true;
+  s.last_valid = valid;
+  s.last_status = msg->status;
+  const IgtlStamp stamp = toIgtlStamp(msg->header.stamp.isZero() ? ros::Time::now() : msg->header.stamp);
+  if (valid) server_->sendTransform(s.device, toRigid(msg->transform), stamp);
+  server_->sendString(s.error_device, igtlErrorText(*msg), stamp);
+}
+
+void IgtlBridge::onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg) {
+  for (const geometry_msgs::TransformStamped& t : msg->transforms) {
+    const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
+    const std::string key = parent + "\n" + child;
+    const auto previous = sent_static_.find(key);
+    if (previous != sent_static_.end() && same(previous->second, t.transform)) continue;
+    const std::string device = igtlCamelCase(child) + "To" + igtlCamelCase(parent);
+    std::string problem;
+    if (!isValidIgtlDeviceName(device)) {
+      problem = "its OpenIGTLink name '" + device + "' has " + std::to_string(device.size()) + " characters (max 20)";
+    } else if (!allFinite(t.transform)) {
+      problem = "it is not finite";
+    } else {
+      for (const auto& w : watches_) {
+        if (w.second.device == device || w.second.error_device == device) problem = "watch '" + w.first + "' uses '" + device + "'";
+      }
+    }
+    if (!problem.empty()) {
+      if (warned_.insert("edge " + key).second) {
+        ROS_WARN_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " not sent: " << problem);
+      }
+      continue;
+    }
+    sent_static_[key] = t.transform;
+    server_->sendTransform(device, toRigid(t.transform), toIgtlStamp(t.header.stamp), true);
+    ROS_INFO_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " sent as TRANSFORM '" << device
+                                                        << "' (latched for new clients)");
+  }
+}
+
+void IgtlBridge::onPoints(const IgtlPointList& list) {
+  IgtlPoints msg;
+  msg.header.stamp = ros::Time::now();
+  msg.header.frame_id = points_frame_;
+  msg.sent_stamp = ros::Time(list.stamp.sec, list.stamp.nsec);
+  msg.device_name = list.device_name;
+  for (const IgtlPoint& p : list.points) {
+    geometry_msgs::Point q;
+    q.x = p.position[0];
+    q.y = p.position[1];
+    q.z = p.position[2];
+    msg.labels.push_back(p.name);
+    msg.groups.push_back(p.group);
+    msg.points.push_back(q);
+  }
+  ROS_INFO_STREAM("surgnav_igtl_bridge: POINT '" << list.device_name << "' from client " << list.client_id << ": "
+                                                 << list.points.size() << " points -> " << pnh_.resolveName("igtl/points")
+                                                 << " (frame " << points_frame_ << ")");
+  points_pub_.publish(msg);
+}
+
+}  // namespace surgnav
