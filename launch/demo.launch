@@ -1,13 +1,16 @@
 <!-- The demo scene: the navigation node beside the simulated tracker (used by `make demo`).
-     roslaunch surgnav demo.launch [calibration_file:=...] [rate:=60] [seed:=1] [rviz:=false] -->
+     roslaunch surgnav demo.launch [calibration_file:=...] [rate:=60] [seed:=1] [rviz:=false] [igtl:=false]
+     igtl:=true also serves 3D Slicer on port 18944 (make demo igtl=true; doc/slicer.md). -->
 <launch>
   <arg name="calibration_file" default="/tmp/surgnav_demo_calibration.yaml"/>
   <arg name="rate" default="60"/>
   <arg name="seed" default="1"/>
   <arg name="rviz" default="false"/>
+  <arg name="igtl" default="false"/>
   <include file="$(find surgnav)/launch/navigation.launch">
     <arg name="calibration_file" value="$(arg calibration_file)"/>
     <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="igtl" value="$(arg igtl)"/>
     <arg name="output" value="log"/>
   </include>
   <include file="$(find surgnav)/launch/sim.launch">

@@ -17,8 +17,10 @@ cleanup() { for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done; sleep 1;
 trap cleanup EXIT
 roscore -p "$port" > "$out/roscore.log" 2>&1 & pids+=($!)
 for _ in $(seq 50); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
-roslaunch surgnav demo.launch calibration_file:="$calibration" > "$out/launch.log" 2>&1 & pids+=($!)
+# IGTL=true (make demo igtl=true) also starts the OpenIGTLink bridge: connect 3D Slicer to localhost:18944.
+roslaunch surgnav demo.launch calibration_file:="$calibration" igtl:="${IGTL:-false}" > "$out/launch.log" 2>&1 & pids+=($!)
 echo "surgnav demo: node + simulated tracker started (logs in $out); the session takes about two minutes"
+[ "${IGTL:-false}" = true ] && echo "surgnav demo: OpenIGTLink bridge on port 18944: connect 3D Slicer (OpenIGTLinkIF, client, localhost:18944)"
 /usr/bin/python3 "$(dirname "$0")/demo_session.py" --out "$out"
 status=$?
 [ $status -eq 0 ] || { echo "--- launch log (tail)"; tail -30 "$out/launch.log"; }
