@@ -7,9 +7,15 @@
 // - the static edges arrive latched on connect (CtToPatientRef = the scene's edge in mm) and a changed
 //   registration goes out once;
 // - a POINT list sent by the client arrives on ~igtl/points in metres;
-// - two clients at once, disconnect and reconnect.
+// - two clients at once, disconnect and reconnect;
+// - device names (CamelCase default, 15 + "Error", a too-long default refused at start naming the watch).
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
 #include <mutex>
 #include <thread>
 
@@ -18,6 +24,8 @@
 #include "surgnav/ErrorBound.h"
 #include "surgnav/IgtlPoints.h"
 #include "surgnav/SetTransform.h"
+#include "surgnav/core/errors.h"
+#include "surgnav/igtl/igtl_bridge.h"
 
 using namespace surgnav_test;
 using igtl_test::Client;
@@ -327,6 +335,74 @@ TEST_F(IgtlBridgeTest, TwoClientsLatchedStaticEdgesDisconnectAndReconnect) {
   expectMatrixEquals(ct->matrix, set.request.transform, "CtToPatientRef after reconnect");
   ASSERT_TRUE(next(*a, "TRANSFORM", "TipInCt"));
   ASSERT_TRUE(next(*b, "TRANSFORM", "TipInCt"));
+}
+
+// ---- device names and the status text (no server needed)
+
+TEST(IgtlBridgeNames, DefaultNamesAreCamelCaseSourceToTarget) {
+  surgnav::WatchConfig w;
+  w.name = "pointer_tip_in_ct";
+  w.source = "pointer_tip";
+  w.target = "ct";
+  EXPECT_EQ(surgnav::igtlWatchDeviceName(w), "PointerTipToCt");
+  EXPECT_EQ(surgnav::igtlErrorDeviceName("PointerTipToCt"), "PointerTipToCtError");
+  EXPECT_EQ(surgnav::igtlErrorDeviceName("PatientRefToTracker"), "PatientRefToTraError");  // 15 + 5
+  EXPECT_EQ(surgnav::igtlCamelCase("/us_image"), "UsImage");
+  EXPECT_EQ(surgnav::igtlCamelCase("robot/tool-0.tip"), "RobotTool0Tip");
+  w.igtl_name = "Tip";
+  EXPECT_EQ(surgnav::igtlWatchDeviceName(w), "Tip");
+}
+
+TEST(IgtlBridgeNames, TooLongDefaultIsRefusedNamingTheWatch) {
+  surgnav::WatchConfig w;
+  w.name = "tip_in_ref";
+  w.source = "pointer_tip";
+  w.target = "patient_ref";  // PointerTipToPatientRef: 22 characters
+  try {
+    surgnav::igtlWatchDeviceName(w);
+    FAIL() << "a 22-character default name was accepted";
+  } catch (const surgnav::ConfigError& e) {
+    const std::string msg = e.what();
+    EXPECT_TRUE(contains(msg, "watch 'tip_in_ref'")) << msg;
+    EXPECT_TRUE(contains(msg, "'PointerTipToPatientRef' has 22 characters")) << msg;
+    EXPECT_TRUE(contains(msg, "igtl_name")) << msg;
+  }
+}
+
+TEST(IgtlBridgeNames, StatusText) {
+  surgnav::ErrorBound m;
+  m.valid = true;
+  m.status = "OK";
+  m.rms = 0.0007124;
+  m.bound = 0.00163;
+  m.worst_case = 0.0029536;
+  EXPECT_EQ(surgnav::igtlErrorText(m), "status=OK rms_mm=0.712 bound_mm=1.630 worst_mm=2.954");
+  m.valid = false;
+  m.status = "STALE";
+  m.message = "tracked edge 'tracker' -> 'pointer' is STALE";
+  EXPECT_EQ(surgnav::igtlErrorText(m), "status=STALE message=tracked edge 'tracker' -> 'pointer' is STALE");
+}
+
+// The bridge refuses to start on a scene whose default name is too long, naming the watch (exit status 1).
+TEST(IgtlBridgeStart, RefusesTooLongDefaultName) {
+  const std::string scene = "/tmp/surgnav_igtl_bad_scene_" + std::to_string(::getpid()) + ".yaml";
+  const std::string log = scene + ".log";
+  {
+    std::ofstream out(scene);
+    out << "frames: [tracker]\nstatic_edges:\n  - {parent: tracker, child: patient_ref}\n"
+           "  - {parent: patient_ref, child: pointer_tip}\nwatches:\n"
+           "  - {name: tip_in_ref, target: patient_ref, source: pointer_tip}\n";
+  }
+  const int status = std::system(("rosrun surgnav surgnav_igtl_bridge __name:=surgnav_igtl_test_bad _scene:=" + scene +
+                                  " _igtl_port:=0 > " + log + " 2>&1").c_str());
+  std::ifstream in(log);
+  const std::string output((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::remove(scene.c_str());
+  std::remove(log.c_str());
+  ASSERT_TRUE(WIFEXITED(status)) << output;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << output;
+  EXPECT_TRUE(contains(output, "watch 'tip_in_ref'")) << output;
+  EXPECT_TRUE(contains(output, "set igtl_name")) << output;
 }
 
 }  // namespace
