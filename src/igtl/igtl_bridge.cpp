@@ -2,6 +2,7 @@
 // runs on a server thread, and it touches nothing but a publisher (thread-safe in roscpp).
 #include "surgnav/igtl/igtl_bridge.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -136,7 +137,7 @@ void IgtlBridge::initialize() {
     }
   };
   points_pub_ = pnh_.advertise<IgtlPoints>("igtl/points", 10);
-  server_ = std::make_unique<IgtlServer>(options);
+  startServer(options);
   pnh_.setParam("bound_port", server_->port());
   ROS_INFO_STREAM("surgnav_igtl_bridge: OpenIGTLink server on port " << server_->port() << ", " << watches_.size()
                                                                      << " watches of '" << scene_path << "' at <= "
@@ -145,6 +146,25 @@ void IgtlBridge::initialize() {
   error_bounds_sub_ = nh_.subscribe("/" + node + "/error_bounds", 100, &IgtlBridge::onErrorBound, this,
                                     ros::TransportHints().tcpNoDelay());
   tf_static_sub_ = nh_.subscribe("/tf_static", 10, &IgtlBridge::onTfStatic, this);
+}
+
+void IgtlBridge::startServer(const IgtlServer::Options& options) {
+  // OpenIGTLink binds without SO_REUSEADDR: after a restart, the previous instance's connections hold the
+  // port in TIME_WAIT for up to a minute. Wait for it rather than give up at once.
+  double bind_timeout = 90.0;
+  pnh_.param("bind_timeout", bind_timeout, bind_timeout);
+  const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(std::max(bind_timeout, 0.0));
+  while (true) {
+    try {
+      server_ = std::make_unique<IgtlServer>(options);
+      return;
+    } catch (const IgtlServerError& e) {
+      if (!ros::ok() || ros::WallTime::now() >= end) throw;
+      ROS_WARN_STREAM_THROTTLE(10.0, "surgnav_igtl_bridge: " << e.what() << "; retrying for up to " << bind_timeout
+                                                             << " s (~bind_timeout)");
+      ros::WallDuration(1.0).sleep();
+    }
+  }
 }
 
 bool IgtlBridge::admit(WatchState& state, bool changed) {

@@ -13,7 +13,7 @@
 // - POINT lists from clients on ~igtl/points (surgnav/IgtlPoints, metres, frame ~points_frame).
 // Parameters (private): scene (required, the node's scene file), navigation_node (default "surgnav"),
 // igtl_port (default 18944; 0 = any free port, the bound one is set as ~bound_port), rate (Hz, > 0,
-// default 50), points_frame (default "ct").
+// default 50), points_frame (default "ct"), bind_timeout (s, default 90: how long to retry a port in use).
 #pragma once
 
 #include <chrono>
@@ -64,6 +64,8 @@ class IgtlBridge {
   void onErrorBound(const ErrorBound::ConstPtr& msg);
   void onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg);
   void onPoints(const IgtlPointList& list);
+  /// Starts the server, retrying for ~bind_timeout s while the port is taken.
+  void startServer(const IgtlServer::Options& options);
   /// The per-watch rate limit: true when a message may go out now (a change always may).
   bool admit(WatchState& state, bool changed);
 
