@@ -383,15 +383,15 @@ TEST(IgtlBridgeNames, StatusText) {
   EXPECT_EQ(surgnav::igtlErrorText(m), "status=STALE message=tracked edge 'tracker' -> 'pointer' is STALE");
 }
 
-// The bridge refuses to start on a scene whose default name is too long, naming the watch (exit status 1).
-TEST(IgtlBridgeStart, RefusesTooLongDefaultName) {
+/// Runs the bridge on a scene made of `watches` (YAML list entries); returns its exit status and output.
+std::pair<int, std::string> runBridge(const std::string& watches) {
   const std::string scene = "/tmp/surgnav_igtl_bad_scene_" + std::to_string(::getpid()) + ".yaml";
   const std::string log = scene + ".log";
   {
     std::ofstream out(scene);
     out << "frames: [tracker]\nstatic_edges:\n  - {parent: tracker, child: patient_ref}\n"
            "  - {parent: patient_ref, child: pointer_tip}\nwatches:\n"
-           "  - {name: tip_in_ref, target: patient_ref, source: pointer_tip}\n";
+        << watches;
   }
   const int status = std::system(("rosrun surgnav surgnav_igtl_bridge __name:=surgnav_igtl_test_bad _scene:=" + scene +
                                   " _igtl_port:=0 > " + log + " 2>&1").c_str());
@@ -399,10 +399,25 @@ TEST(IgtlBridgeStart, RefusesTooLongDefaultName) {
   const std::string output((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   std::remove(scene.c_str());
   std::remove(log.c_str());
-  ASSERT_TRUE(WIFEXITED(status)) << output;
-  EXPECT_EQ(WEXITSTATUS(status), 1) << output;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+// The bridge refuses to start on a scene whose device names cannot be sent, naming the watch (exit status 1).
+TEST(IgtlBridgeStart, RefusesTooLongDefaultName) {
+  const auto [status, output] = runBridge("  - {name: tip_in_ref, target: patient_ref, source: pointer_tip}\n");
+  EXPECT_EQ(status, 1) << output;
   EXPECT_TRUE(contains(output, "watch 'tip_in_ref'")) << output;
   EXPECT_TRUE(contains(output, "set igtl_name")) << output;
+}
+
+TEST(IgtlBridgeStart, RefusesNamesSharingTheirStatusName) {
+  // Both STRINGs would be PointerTipToCtAError (15 characters + Error).
+  const auto [status, output] = runBridge(
+      "  - {name: a, target: patient_ref, source: pointer_tip, igtl_name: PointerTipToCtAbc}\n"
+      "  - {name: b, target: patient_ref, source: pointer_tip, igtl_name: PointerTipToCtAbd}\n");
+  EXPECT_EQ(status, 1) << output;
+  EXPECT_TRUE(contains(output, "watch 'b'")) << output;
+  EXPECT_TRUE(contains(output, "'PointerTipToCtAError' is already used by watch 'a'")) << output;
 }
 
 }  // namespace
