@@ -79,7 +79,7 @@ double chi3Median() {
 
 PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, const PivotCalibrationOptions& o) {
   const std::size_t N = poses.size();
-  if (o.min_poses < 3 || !(o.outlier_sigmas > 0.0) || o.max_outlier_iterations < 0 ||
+  if (o.min_poses < 3 || o.min_poses_after_rejection < 3 || !(o.outlier_sigmas > 0.0) || o.max_outlier_iterations < 0 ||
       !(o.max_condition_number > 1.0) || !(o.min_angular_spread >= 0.0) || !(o.outlier_min_distance >= 0.0)) {
     std::ostringstream s;
     s << "pivot calibration options out of range: min_poses " << o.min_poses << " (>= 3), outlier_sigmas "
@@ -122,9 +122,11 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
       psum += poses[k].p;
       ++f.n;
     }
-    if (f.n < o.min_poses) {
+    const int needed =
+        f.n == static_cast<int>(N) ? o.min_poses : std::min(o.min_poses, o.min_poses_after_rejection);
+    if (f.n < needed) {
       std::ostringstream s;
-      s << "pivot calibration needs at least " << o.min_poses << " poses, " << f.n << " left " << stage << " ("
+      s << "pivot calibration needs at least " << needed << " poses, " << f.n << " left " << stage << " ("
         << N - static_cast<std::size_t>(f.n) << " of " << N << " rejected as outliers)";
       throw DegenerateInputError(s.str());
     }

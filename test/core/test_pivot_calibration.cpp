@@ -363,22 +363,23 @@ TEST(PivotCalibrationOutliers, OldRmsGateCouldNotFireAtTenPoses) {
   for (double d : raw.residual_distances) worst = std::max(worst, d / raw.residual_rms);
   EXPECT_LE(worst, std::sqrt(10.0) + 1e-12);
   EXPECT_GT((raw.tip_offset - kTip).norm(), 5e-3);  // the unrejected outlier ruins the tip (mm scale)
-  // The robust gate finds it; with the default min_poses = 10 the 9 poses left are then refused, and the
-  // message says why.
+  // The robust gate finds it with the default options (min_poses 10, min_poses_after_rejection 8): the
+  // outlier is rejected and the tip is within its bound.
+  const PivotCalibrationResult r = pivotCalibration(poses);
+  EXPECT_FALSE(r.used[4]);
+  EXPECT_EQ(r.poses_rejected, 1);
+  EXPECT_LE((r.tip_offset - kTip).norm(), bound99(r.tip_covariance));
+  // Losing more poses than min_poses_after_rejection allows is refused, and the message says why.
+  o.reject_outliers = true;
+  o.min_poses_after_rejection = 10;
   try {
-    pivotCalibration(poses);
-    ADD_FAILURE() << "9 poses left after rejection accepted with min_poses 10";
+    pivotCalibration(poses, o);
+    ADD_FAILURE() << "9 poses left after rejection accepted with min_poses_after_rejection 10";
   } catch (const DegenerateInputError& e) {
     const std::string msg = e.what();
     EXPECT_NE(msg.find("9 left after outlier rejection"), std::string::npos) << msg;
     EXPECT_NE(msg.find("1 of 10 rejected"), std::string::npos) << msg;
   }
-  o.reject_outliers = true;
-  o.min_poses = 9;
-  const PivotCalibrationResult r = pivotCalibration(poses, o);
-  EXPECT_FALSE(r.used[4]);
-  EXPECT_EQ(r.poses_rejected, 1);
-  EXPECT_LE((r.tip_offset - kTip).norm(), bound99(r.tip_covariance));
 }
 
 TEST(PivotCalibrationOutliers, OutlierMatrixSmallN) {
@@ -396,8 +397,7 @@ TEST(PivotCalibrationOutliers, OutlierMatrixSmallN) {
     const auto clean = makePoses(rng, c.n, 0.35, sigma);
     std::vector<int> bad;
     for (int j = 0; j < c.outliers; ++j) bad.push_back(1 + 4 * j);
-    PivotCalibrationOptions o;
-    o.min_poses = 6;  // the N = 10 set must survive losing its outlier
+    PivotCalibrationOptions o;  // the defaults: an N = 10 set may lose up to two poses
     for (const double mag : {8.0, 12.0, 20.0, 50.0, 100.0, 1000.0}) {
       auto poses = clean;
       std::mt19937 dir(7);

@@ -72,7 +72,10 @@ struct ToolPose {
 
 /// Gates of pivotCalibration(), with their defaults.
 struct PivotCalibrationOptions {
-  int min_poses = 10;                         ///< refused below this many (used) poses
+  int min_poses = 10;                         ///< refused below this many input poses
+  /// Refused below this many poses left after outlier rejection. Default 8: a set at the minimum of 10 poses
+  /// may lose up to two outliers (the fit of 8 poses keeps 18 degrees of freedom for 6 unknowns).
+  int min_poses_after_rejection = 8;
   double min_angular_spread = 15.0 * M_PI / 180.0;  ///< rad; refused below (default 15 deg)
   double max_condition_number = 100.0;        ///< refused above (cond of the stacked A); default 100
   bool reject_outliers = true;                ///< iterative refit dropping poses beyond outlier_sigmas
