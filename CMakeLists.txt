@@ -63,6 +63,14 @@ set_target_properties(surgnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
 # vectorisation of the 3x3 block loops) roughly halves its cost against the default -O2 of RelWithDebInfo.
 target_compile_options(surgnav_core PRIVATE -O3)
 
+# surgnav_sim: the simulated tracker's scenario (ground truth, marker noise), ROS-free like the core but not part
+# of it: the simulator node and its tests link it.
+file(GLOB SURGNAV_SIM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/sim/*.cpp)
+add_library(surgnav_sim ${SURGNAV_SIM_SOURCES})
+target_include_directories(surgnav_sim BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+target_link_libraries(surgnav_sim PUBLIC surgnav_core)
+set_target_properties(surgnav_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
 # ---------------------------------------------------------------------------------------------------
 # The ROS layer and executables (catkin headers as system headers, so their warnings cannot fail -Werror).
 file(GLOB SURGNAV_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
@@ -104,6 +112,8 @@ foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
   target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   if(name STREQUAL "surgnav_igtl_bridge")
     target_link_libraries(${name} surgnav_igtl)
+  elseif(name STREQUAL "surgnav_sim_tracker")
+    target_link_libraries(${name} surgnav_ros surgnav_sim)
   elseif(TARGET surgnav_ros)
     target_link_libraries(${name} surgnav_ros)
   else()
@@ -128,6 +138,14 @@ if(CATKIN_ENABLE_TESTING)
     SURGNAV_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/real")
   target_include_directories(surgnav_core_tests SYSTEM PRIVATE ${orocos_kdl_INCLUDE_DIRS})
   target_link_libraries(surgnav_core_tests surgnav_core ${orocos_kdl_LIBRARIES})
+
+  # test/sim/*.cpp: the simulator's scenario, without ROS.
+  file(GLOB SURGNAV_SIM_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/sim/*.cpp)
+  catkin_add_gtest(surgnav_sim_tests ${SURGNAV_SIM_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+  target_include_directories(surgnav_sim_tests BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+  target_compile_definitions(surgnav_sim_tests PRIVATE SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_link_libraries(surgnav_sim_tests surgnav_sim)
 
   # test/ros_unit/*.cpp: one gtest binary for the ROS layer that needs no master (message conversions).
   file(GLOB SURGNAV_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros_unit/*.cpp)

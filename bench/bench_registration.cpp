@@ -78,29 +78,29 @@ void registrationPeer(benchmark::State& state) {
 
 // ----- pivot calibration -------------------------------------------------------------------------------------
 
-std::vector<ToolPose> pivotPoses() {
+std::vector<RigidPose> pivotPoses() {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> angle(-35.0 * M_PI / 180.0, 35.0 * M_PI / 180.0);
   std::normal_distribution<double> noise(0.0, 0.25e-3 / std::sqrt(3.0));
   const Vec3 tip(0.01, -0.005, -0.16);      // tool frame
   const Vec3 pivot(0.05, 0.02, -1.4);       // tracker frame
-  std::vector<ToolPose> poses;
+  std::vector<RigidPose> poses;
   for (int k = 0; k < 10000; ++k) {
-    ToolPose p;
+    RigidPose p;
     p.R = matrixFromRpy(angle(rng), angle(rng), 3.0 * angle(rng));
-    p.p = pivot - p.R * tip + Vec3(noise(rng), noise(rng), noise(rng));
+    p.t = pivot - p.R * tip + Vec3(noise(rng), noise(rng), noise(rng));
     poses.push_back(p);
   }
   return poses;
 }
 
-const std::vector<ToolPose>& pivotScene() {
-  static const std::vector<ToolPose> s = pivotPoses();
+const std::vector<RigidPose>& pivotScene() {
+  static const std::vector<RigidPose> s = pivotPoses();
   return s;
 }
 
 void pivotOurs(benchmark::State& state) {
-  const std::vector<ToolPose>& poses = pivotScene();
+  const std::vector<RigidPose>& poses = pivotScene();
   for (auto _ : state) {
     PivotCalibrationResult r = pivotCalibration(poses);
     benchmark::DoNotOptimize(r.tip_offset.data());
@@ -109,7 +109,7 @@ void pivotOurs(benchmark::State& state) {
 }
 
 void pivotPeer(benchmark::State& state) {
-  const std::vector<ToolPose>& poses = pivotScene();
+  const std::vector<RigidPose>& poses = pivotScene();
   const Eigen::Index n = static_cast<Eigen::Index>(poses.size());
   Eigen::MatrixXd A(3 * n, 6);
   Eigen::VectorXd c(3 * n);
@@ -117,7 +117,7 @@ void pivotPeer(benchmark::State& state) {
     for (Eigen::Index k = 0; k < n; ++k) {
       A.block<3, 3>(3 * k, 0) = poses[k].R;
       A.block<3, 3>(3 * k, 3) = -Mat3::Identity();
-      c.segment<3>(3 * k) = -poses[k].p;
+      c.segment<3>(3 * k) = -poses[k].t;
     }
     Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
     Eigen::VectorXd x = svd.solve(c);

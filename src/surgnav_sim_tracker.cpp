@@ -1,7 +1,7 @@
 // surgnav_sim_tracker: a simulated optical tracker for the default scene (ROS node).
 //
 // Publishes, at ~rate Hz, every tracked body of the scene that the scripted scenario knows (patient_ref, pointer,
-// us_probe; include/surgnav/core/sim_scenario.h has the timeline) on the body's topic from the scene, in the
+// us_probe; include/surgnav/sim/sim_scenario.h has the timeline) on the body's topic from the scene, in the
 // body's message type (PoseStamped / TransformStamped / PoseWithCovarianceStamped), header.frame_id = the body's
 // frame_id (the tracker frame), translation divided by the body's unit_scale, stamp = ros::Time::now() at the
 // sample (so it follows /clock under use_sim_time). An occluded body is simply not published.
@@ -56,7 +56,7 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/scene_config.h"
-#include "surgnav/core/sim_scenario.h"
+#include "surgnav/sim/sim_scenario.h"
 #include "surgnav/core/uncertain_transform.h"
 
 using namespace surgnav;
@@ -239,7 +239,7 @@ int main(int argc, char** argv) {
       }
       pnh.setParam("fiducials_ct", fct);
       pnh.setParam("fiducials_ref", fref);
-      const SimPose& T = scenario.T_patient_ref_ct();
+      const RigidPose& T = scenario.T_patient_ref_ct();
       const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(T.R));
       pnh.setParam("T_patient_ref_ct", std::vector<double>{T.t.x(), T.t.y(), T.t.z(), q(0), q(1), q(2), q(3)});
       std::vector<std::string> occ;
@@ -328,13 +328,13 @@ int main(int argc, char** argv) {
       const ros::Time stamp = ros::Time::now();
 
       for (auto& out : bodies) {
-        const SimPose& T_true = truth.pose(out->body);
+        const RigidPose& T_true = truth.pose(out->body);
         out->truth_msg.header.stamp = stamp;
         setPose(out->truth_msg.pose, T_true.R, T_true.t);
         out->truth_pub.publish(out->truth_msg);
         if (!truth.isVisible(out->body)) continue;
 
-        SimPose T = T_true;
+        RigidPose T = T_true;
         Mat6 cov_message = out->message_cov;
         if (out->markers) {
           if (noise) T = out->markers->measure(T_true, rng);

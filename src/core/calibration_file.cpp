@@ -13,12 +13,15 @@
 #include <cstring>
 #include <ctime>
 #include <fstream>
+#include <limits>
 #include <mutex>
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/frame_name.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
+#include "surgnav/core/yaml_reader.h"
 
 namespace surgnav {
 
@@ -29,18 +32,6 @@ const char* const kFormatName = "surgnav_calibration";
 const char* const kChecksumKey = "checksum:";
 
 std::mutex g_save_mutex;
-
-std::string lineOf(const YAML::Node& n) {
-  if (!n.IsDefined() || n.Mark().is_null()) return "";
-  return " (line " + std::to_string(n.Mark().line + 1) + ")";
-}
-
-struct Ctx {
-  std::string name;
-  [[noreturn]] void fail(const std::string& msg, const YAML::Node& at = YAML::Node()) const {
-    throw ConfigError(name + ": " + msg + lineOf(at));
-  }
-};
 
 std::string fmt(double x) {
   std::ostringstream o;
@@ -62,13 +53,17 @@ std::string flowList(It begin, It end) {
   return out + "]";
 }
 
-std::string entryName(const CalibrationEntry& e) { return "entry '" + e.parent + " -> " + e.child + "'"; }
+std::string entryName(const StaticEdge& e) { return "entry '" + e.parent + " -> " + e.child + "'"; }
 
-void validateEntry(const CalibrationEntry& e, const std::string& where, const Ctx& ctx,
+void validateEntry(const StaticEdge& e, const std::string& where, const YamlReader& in,
                    const YAML::Node& at = YAML::Node()) {
   const std::string name = where.empty() ? entryName(e) : where;
-  if (e.parent.empty() || e.child.empty()) ctx.fail(name + ": parent and child must be non-empty", at);
-  if (e.parent == e.child) ctx.fail(name + ": parent and child are the same frame", at);
+  for (const auto& [frame, field] : {std::pair<const std::string*, const char*>{&e.parent, "parent"}, {&e.child, "child"}}) {
+    const std::string problem = frameNameProblem(*frame);
+    if (!problem.empty()) in.fail(name, std::string(field) + " frame name '" + *frame + "' " + problem, at);
+  }
+  if (e.parent == e.child) in.fail(name, "parent and child are the same frame", at);
+  if (e.placeholder) in.fail(name, "a placeholder cannot be stored (it stands for a missing calibration)", at);
   try {
     checkRotation(e.rotation, "rotation");
     checkFinite(e.translation, "translation");
@@ -78,49 +73,11 @@ void validateEntry(const CalibrationEntry& e, const std::string& where, const Ct
       if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
     }
   } catch (const InvalidInputError& ex) {
-    ctx.fail(name + ": " + ex.what(), at);
+    in.fail(name, ex.what(), at);
   }
   const auto& p = e.provenance;
-  if (p.samples < 0) ctx.fail(name + ": provenance samples must be >= 0", at);
-  if (!std::isfinite(p.residual) || p.residual < 0.0) ctx.fail(name + ": provenance residual must be finite and >= 0 m", at);
-}
-
-void checkKeys(const Ctx& ctx, const YAML::Node& node, const std::string& what, const std::vector<std::string>& allowed,
-               const std::vector<std::string>& required) {
-  if (!node.IsMap()) ctx.fail(what + ": must be a map", node);
-  for (const auto& kv : node) {
-    const std::string k = kv.first.Scalar();
-    bool ok = false;
-    for (const auto& a : allowed) ok = ok || a == k;
-    if (!ok) ctx.fail(what + ": unknown key '" + k + "'", kv.first);
-  }
-  for (const auto& r : required)
-    if (!node[r].IsDefined() || node[r].IsNull()) ctx.fail(what + ": missing key '" + r + "'", node);
-}
-
-double num(const Ctx& ctx, const YAML::Node& n, const std::string& what) {
-  double x = 0.0;
-  try {
-    if (!n.IsScalar()) throw YAML::Exception(n.Mark(), "not a scalar");
-    x = n.as<double>();
-  } catch (const YAML::Exception&) {
-    ctx.fail(what + " must be a number", n);
-  }
-  if (!std::isfinite(x)) ctx.fail(what + " must be finite", n);
-  return x;
-}
-
-std::vector<double> nums(const Ctx& ctx, const YAML::Node& n, const std::string& what, size_t size) {
-  if (!n.IsSequence() || n.size() != size) ctx.fail(what + " must be a list of " + std::to_string(size) + " numbers", n);
-  std::vector<double> v;
-  for (size_t i = 0; i < size; ++i) v.push_back(num(ctx, n[i], what + "[" + std::to_string(i) + "]"));
-  return v;
-}
-
-std::string str(const Ctx& ctx, const YAML::Node& n, const std::string& what) {
-  if (!n.IsDefined() || n.IsNull()) return "";
-  if (!n.IsScalar()) ctx.fail(what + " must be a string", n);
-  return n.Scalar();
+  if (p.samples < 0) in.fail(name, "provenance samples must be >= 0", at);
+  if (!std::isfinite(p.residual) || p.residual < 0.0) in.fail(name, "provenance residual must be finite and >= 0 m", at);
 }
 
 std::string dirName(const std::string& path) {
@@ -237,7 +194,9 @@ std::string isoTimestampUtc() {
   return buf;
 }
 
-std::string calibrationBackupPath(const std::string& path) { return path + ".bak"; }
+std::string calibrationBackupPath(const std::string& path, int k) {
+  return k <= 1 ? path + ".bak" : path + ".bak." + std::to_string(k);
+}
 std::string calibrationCorruptPath(const std::string& path) { return path + ".corrupt"; }
 
 std::string toString(CalibrationSource source) {
@@ -249,13 +208,13 @@ std::string toString(CalibrationSource source) {
   return "?";
 }
 
-const CalibrationEntry* CalibrationData::find(const std::string& child) const {
+const StaticEdge* CalibrationData::find(const std::string& child) const {
   for (const auto& e : entries)
     if (e.child == child) return &e;
   return nullptr;
 }
 
-void CalibrationData::upsert(const CalibrationEntry& entry) {
+void CalibrationData::upsert(const StaticEdge& entry) {
   for (auto& e : entries) {
     if (e.child == entry.child) {
       e = entry;
@@ -276,12 +235,12 @@ bool CalibrationData::remove(const std::string& child) {
 }
 
 std::string serializeCalibration(const CalibrationData& data) {
-  const Ctx ctx{"calibration data"};
+  const YamlReader in("calibration data");
   for (size_t i = 0; i < data.entries.size(); ++i) {
-    validateEntry(data.entries[i], "", ctx);
+    validateEntry(data.entries[i], "", in);
     for (size_t j = 0; j < i; ++j)
       if (data.entries[j].child == data.entries[i].child)
-        ctx.fail(entryName(data.entries[i]) + ": duplicate child frame '" + data.entries[i].child + "'");
+        in.fail(entryName(data.entries[i]), "duplicate child frame '" + data.entries[i].child + "'");
   }
   std::ostringstream o;
   o << "# surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h).\n"
@@ -321,96 +280,87 @@ std::string serializeCalibration(const CalibrationData& data) {
 }
 
 CalibrationData parseCalibration(const std::string& text, const std::string& name) {
-  const Ctx ctx{name};
-  if (text.empty()) ctx.fail("empty file");
+  const YamlReader in(name);
+  if (text.empty()) in.fail("", "empty file");
   // The checksum line is the last line: find it, check that nothing but whitespace follows it.
   size_t pos = text.rfind(std::string("\n") + kChecksumKey);
   size_t line_start = pos == std::string::npos ? (text.rfind(kChecksumKey, 0) == 0 ? 0 : std::string::npos) : pos + 1;
-  if (line_start == std::string::npos) {
-    ctx.fail("no checksum line at the end (truncated or partially written file)");
-  }
+  if (line_start == std::string::npos) in.fail("", "no checksum line at the end (truncated or partially written file)");
   const std::string body = text.substr(0, line_start);
   std::string line = text.substr(line_start);
   const size_t nl = line.find('\n');
   if (nl != std::string::npos) {
     if (line.find_first_not_of(" \t\r\n", nl) != std::string::npos)
-      ctx.fail("content after the checksum line (line " +
-               std::to_string(std::count(body.begin(), body.end(), '\n') + 2) + ")");
+      in.fail("", "content after the checksum line (line " +
+                      std::to_string(std::count(body.begin(), body.end(), '\n') + 2) + ")");
     line = line.substr(0, nl);
   }
   YAML::Node sum_node;
   try {
     sum_node = YAML::Load(line)["checksum"];
   } catch (const YAML::Exception&) {
-    ctx.fail("unreadable checksum line '" + line + "'");
+    in.fail("", "unreadable checksum line '" + line + "'");
   }
   const std::string sum = sum_node.IsScalar() ? sum_node.Scalar() : "";
   if (sum != "none") {
-    if (sum.rfind("crc32:", 0) != 0 || sum.size() != 14) ctx.fail("malformed checksum '" + sum + "' (expected crc32:xxxxxxxx)");
+    if (sum.rfind("crc32:", 0) != 0 || sum.size() != 14) in.fail("", "malformed checksum '" + sum + "' (expected crc32:xxxxxxxx)");
     char expect[16];
     std::snprintf(expect, sizeof(expect), "%08x", crc32(body));
     if (sum.substr(6) != expect) {
-      ctx.fail("checksum mismatch (file says " + sum.substr(6) + ", content gives " + expect +
-               "): the file is corrupt or was edited");
+      in.fail("", "checksum mismatch (file says " + sum.substr(6) + ", content gives " + expect +
+                      "): the file is corrupt or was edited");
     }
   }
 
-  YAML::Node root;
-  try {
-    root = YAML::Load(body);
-  } catch (const YAML::Exception& e) {
-    ctx.fail("YAML syntax error at line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
-  if (!root.IsMap()) ctx.fail("not a calibration file (top level is not a map)");
-  checkKeys(ctx, root, "top level", {"format", "version", "saved", "entries"}, {"format", "version", "entries"});
-  if (str(ctx, root["format"], "format") != kFormatName)
-    ctx.fail("format is '" + root["format"].Scalar() + "', expected '" + kFormatName + "'", root["format"]);
+  const YAML::Node root = in.load(body);
+  if (!root.IsMap()) in.fail("", "not a calibration file (top level is not a map)");
+  in.checkKeys(root, "top level", {"format", "version", "saved", "entries"}, {"format", "version", "entries"});
+  if (in.string(root, "format", "top level", true) != kFormatName)
+    in.fail("", "format is '" + root["format"].Scalar() + "', expected '" + kFormatName + "'", root["format"]);
   CalibrationData data;
-  data.version = static_cast<int>(num(ctx, root["version"], "version"));
+  data.version = static_cast<int>(in.integer(root, "version", "top level", 0, -1000000, 1000000));
   if (data.version < 1 || data.version > kCalibrationFormatVersion) {
-    ctx.fail("unsupported version " + root["version"].Scalar() + " (this build reads 1.." +
-                 std::to_string(kCalibrationFormatVersion) + ")",
-             root["version"]);
+    in.fail("", "unsupported version " + root["version"].Scalar() + " (this build reads 1.." +
+                    std::to_string(kCalibrationFormatVersion) + ")",
+            root["version"]);
   }
-  data.saved = str(ctx, root["saved"], "saved");
+  data.saved = in.string(root, "saved", "top level", false);
   const YAML::Node entries = root["entries"];
-  if (!entries.IsSequence()) ctx.fail("'entries' must be a list", entries);
+  if (!entries.IsSequence()) in.fail("", "'entries' must be a list", entries);
   for (size_t i = 0; i < entries.size(); ++i) {
     const YAML::Node n = entries[i];
     std::string what = "entry #" + std::to_string(i + 1);
-    checkKeys(ctx, n, what, {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"},
-              {"parent", "child", "translation", "rotation", "covariance", "provenance"});
-    CalibrationEntry e;
-    e.parent = str(ctx, n["parent"], what + ": parent");
-    e.child = str(ctx, n["child"], what + ": child");
+    in.checkKeys(n, what, {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"},
+                 {"parent", "child", "translation", "rotation", "covariance", "provenance"});
+    StaticEdge e;
+    e.parent = in.string(n, "parent", what, true);
+    e.child = in.string(n, "child", what, true);
     what = "entry #" + std::to_string(i + 1) + " '" + e.parent + " -> " + e.child + "'";
-    const auto t = nums(ctx, n["translation"], what + ": translation", 3);
-    e.translation = Vec3(t[0], t[1], t[2]);
-    const auto q = nums(ctx, n["rotation"], what + ": rotation (x y z w)", 4);
+    e.translation = in.vec3(n, "translation", what, Vec3::Zero());
+    const auto q = in.numbers(n["rotation"], "rotation (x y z w)", what, 4);
     const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
     if (std::abs(quat.norm() - 1.0) > kFileQuaternionTolerance) {
-      ctx.fail(what + ": rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
+      in.fail(what, "rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
     }
     e.rotation = quat.normalized().toRotationMatrix();
-    const auto c = nums(ctx, n["covariance"], what + ": covariance", 36);
+    const auto c = in.numbers(n["covariance"], "covariance", what, 36);
     for (int r = 0; r < 6; ++r)
       for (int k = 0; k < 6; ++k) e.covariance(r, k) = c[6 * r + k];
-    if (n["bounds"].IsDefined() && !n["bounds"].IsNull()) {
-      const auto b = nums(ctx, n["bounds"], what + ": bounds", 6);
+    if (YamlReader::has(n, "bounds")) {
+      const auto b = in.numbers(n["bounds"], "bounds", what, 6);
       e.bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
     }
     const YAML::Node p = n["provenance"];
-    checkKeys(ctx, p, what + ": provenance", {"date", "method", "samples", "residual", "note"},
-              {"date", "method", "samples", "residual"});
-    e.provenance.date = str(ctx, p["date"], what + ": provenance date");
-    e.provenance.method = str(ctx, p["method"], what + ": provenance method");
-    const double samples = num(ctx, p["samples"], what + ": provenance samples");
-    if (samples != std::floor(samples)) ctx.fail(what + ": provenance samples must be an integer", p["samples"]);
-    e.provenance.samples = static_cast<int64_t>(samples);
-    e.provenance.residual = num(ctx, p["residual"], what + ": provenance residual");
-    e.provenance.note = str(ctx, p["note"], what + ": provenance note");
-    validateEntry(e, what, ctx, n);
-    if (data.find(e.child)) ctx.fail(what + ": duplicate child frame '" + e.child + "'", n);
+    const std::string pw = what + ": provenance";
+    in.checkKeys(p, pw, {"date", "method", "samples", "residual", "note"}, {"date", "method", "samples", "residual"});
+    e.provenance.date = in.string(p, "date", pw, true);
+    e.provenance.method = in.string(p, "method", pw, true);
+    e.provenance.samples = in.integer(p, "samples", pw, 0, std::numeric_limits<int64_t>::min() / 2,
+                                      std::numeric_limits<int64_t>::max() / 2);
+    e.provenance.residual = in.number(p, "residual", pw, 0.0);
+    e.provenance.note = in.string(p, "note", pw, false);
+    validateEntry(e, what, in, n);
+    if (data.find(e.child)) in.fail(what, "duplicate child frame '" + e.child + "'", n);
     data.entries.push_back(std::move(e));
   }
   return data;
@@ -463,6 +413,12 @@ CalibrationSaveResult saveCalibrationFile(const std::string& path, const Calibra
       }
     }
     if (good) {
+      // Keep the last kCalibrationBackups good files: shift .bak.(k-1) -> .bak.k (each rename atomic), then copy the
+      // current file to .bak (a copy, not a rename: the target must exist at every instant).
+      for (int k = kCalibrationBackups; k > 1; --k) {
+        const std::string from = calibrationBackupPath(path, k - 1);
+        if (fileExists(from)) ::rename(from.c_str(), calibrationBackupPath(path, k).c_str());
+      }
       const std::string bak = calibrationBackupPath(path);
       std::string bak_tmp;
       try {
@@ -486,10 +442,10 @@ CalibrationSaveResult saveCalibrationFile(const std::string& path, const Calibra
 
 CalibrationLoadResult loadCalibrationWithFallback(const std::string& path) {
   CalibrationLoadResult r;
-  const std::string bak = calibrationBackupPath(path);
+  bool any_backup = false;
+  for (int k = 1; k <= kCalibrationBackups; ++k) any_backup = any_backup || fileExists(calibrationBackupPath(path, k));
   const bool have_main = fileExists(path);
-  const bool have_bak = fileExists(bak);
-  if (!have_main && !have_bak) return r;
+  if (!have_main && !any_backup) return r;
   if (have_main) {
     try {
       r.data = loadCalibrationFile(path);
@@ -502,70 +458,23 @@ CalibrationLoadResult loadCalibrationWithFallback(const std::string& path) {
   } else {
     r.main_error = "calibration file '" + path + "': file does not exist";
   }
-  if (!have_bak) throw ConfigError(r.main_error + "; no backup '" + bak + "'");
-  try {
-    r.data = loadCalibrationFile(bak);
-  } catch (const ConfigError& e) {
-    throw ConfigError(r.main_error + "; backup refused too: " + e.what());
-  }
-  r.source = CalibrationSource::Backup;
-  r.path_used = bak;
-  return r;
-}
-
-StaticEdgeConfig toStaticEdge(const CalibrationEntry& entry) {
-  StaticEdgeConfig e;
-  e.parent = entry.parent;
-  e.child = entry.child;
-  e.rotation = entry.rotation;
-  e.translation = entry.translation;
-  e.covariance = entry.covariance;
-  e.bounds = entry.bounds;
-  e.placeholder = false;
-  return e;
-}
-
-CalibrationEntry toCalibrationEntry(const StaticEdgeConfig& edge, const CalibrationProvenance& provenance) {
-  CalibrationEntry e;
-  e.parent = edge.parent;
-  e.child = edge.child;
-  e.rotation = edge.rotation;
-  e.translation = edge.translation;
-  e.covariance = edge.covariance;
-  e.bounds = edge.bounds;
-  e.provenance = provenance;
-  return e;
-}
-
-std::vector<std::string> applyCalibration(SceneConfig& scene, const CalibrationData& data, const std::string& name) {
-  std::vector<std::string> log;
-  SceneConfig updated = scene;
-  for (const auto& entry : data.entries) {
-    const std::string what = name + ": " + entryName(entry);
-    if (updated.findTrackedBody(entry.child)) {
-      throw ConfigError(what + ": frame '" + entry.child + "' is a tracked body (the tracker owns its edge)");
+  if (!any_backup) throw ConfigError(r.main_error + "; no backup '" + calibrationBackupPath(path) + "'");
+  // The newest backup that loads.
+  std::string refused;
+  for (int k = 1; k <= kCalibrationBackups; ++k) {
+    const std::string bak = calibrationBackupPath(path, k);
+    if (!fileExists(bak)) continue;
+    try {
+      r.data = loadCalibrationFile(bak);
+      r.source = CalibrationSource::Backup;
+      r.path_used = bak;
+      return r;
+    } catch (const ConfigError& e) {
+      refused += std::string(refused.empty() ? "" : "; ") + e.what();
     }
-    StaticEdgeConfig* existing = updated.findStaticEdge(entry.child);
-    std::ostringstream line;
-    line << entry.child << " <- " << entry.parent << ": ";
-    if (existing) {
-      line << "replaces the scene edge from '" << existing->parent << "'" << (existing->placeholder ? " (placeholder)" : "");
-      *existing = toStaticEdge(entry);
-    } else {
-      line << "new static frame";
-      updated.static_edges.push_back(toStaticEdge(entry));
-    }
-    line << " (" << entry.provenance.method << ", " << entry.provenance.date << ", " << entry.provenance.samples
-         << " samples, residual " << entry.provenance.residual << " m)";
-    log.push_back(line.str());
   }
-  try {
-    validateSceneConfig(updated);
-  } catch (const ConfigError& e) {
-    throw ConfigError(name + ": does not fit the scene: " + e.what());
-  }
-  scene = std::move(updated);
-  return log;
+  throw ConfigError(r.main_error + "; backup refused too: " + refused);
 }
+
 
 }  // namespace surgnav

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/frame_name.h"
 #include "surgnav/core/rotation.h"
 
 namespace surgnav {
@@ -15,14 +16,8 @@ namespace {
 /// Serial numbers of graphs (for the per-thread lookup memo; never reused, unlike addresses).
 std::atomic<std::uint64_t> g_next_graph_serial{1};
 
-/// Two stamps this close are the same sample (s).
-constexpr double kSameStampTolerance = 1e-9;
-
-std::size_t nextPowerOfTwo(std::size_t n) {
-  std::size_t p = 1;
-  while (p < n) p <<= 1;
-  return p;
-}
+/// A latest query redone this often at most when the data moved under it (see the header).
+constexpr int kLookupAttempts = 3;
 
 std::string fmtTime(double t) {
   std::ostringstream s;
@@ -31,14 +26,53 @@ std::string fmtTime(double t) {
   return s.str();
 }
 
-void checkName(const std::string& name, const char* what) {
-  if (name.empty()) throw InvalidInputError(std::string(what) + " frame name is empty");
-}
-
 void checkStamp(Stamp stamp, const std::string& body) {
   if (!std::isfinite(stamp)) {
     throw InvalidInputError("tracked sample of '" + body + "': stamp is not finite (" + fmtTime(stamp) + ")");
   }
+}
+
+void checkTrackedConfig(const std::string& edge, const TrackedEdgeConfig& config) {
+  auto positive = [&](double v, const char* field) {
+    if (!(std::isfinite(v) && v > 0.0)) {
+      throw InvalidInputError(edge + field + " must be finite and > 0, got " + fmtTime(v));
+    }
+  };
+  positive(config.max_age, "max_age");
+  positive(config.buffer_duration, "buffer_duration");
+  positive(config.max_interpolation_gap, "max_interpolation_gap");
+  positive(config.max_rotation_warning, "max_rotation_warning");
+  if (!(std::isfinite(config.extrapolation_tolerance) && config.extrapolation_tolerance >= 0.0)) {
+    throw InvalidInputError(edge + "extrapolation_tolerance must be finite and >= 0, got " +
+                            fmtTime(config.extrapolation_tolerance));
+  }
+  if (config.max_samples < 2) {
+    throw InvalidInputError(edge + "max_samples must be >= 2, got " + std::to_string(config.max_samples));
+  }
+  try {
+    checkCovariance(config.default_covariance, "default_covariance");
+    if (config.bounds) {
+      checkFinite(*config.bounds, "bounds");
+      if ((config.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
+    }
+    if (!(std::isfinite(config.bound_sigmas) && config.bound_sigmas >= 0.0)) {
+      throw InvalidInputError("bound_sigmas must be finite and >= 0, got " + fmtTime(config.bound_sigmas));
+    }
+  } catch (const InvalidInputError& e) {
+    throw InvalidInputError(edge + e.what());
+  }
+}
+
+LookupStatus toLookupStatus(BufferStatus s) {
+  switch (s) {
+    case BufferStatus::Ok: return LookupStatus::Ok;
+    case BufferStatus::NoData: return LookupStatus::NoData;
+    case BufferStatus::Missing: return LookupStatus::Missing;
+    case BufferStatus::Stale: return LookupStatus::Stale;
+    case BufferStatus::Extrapolation: return LookupStatus::Extrapolation;
+    case BufferStatus::Gap: return LookupStatus::Gap;
+  }
+  return LookupStatus::InvalidArgument;
 }
 
 }  // namespace
@@ -49,95 +83,51 @@ const char* toString(LookupStatus status) {
     case LookupStatus::InvalidArgument: return "INVALID_ARGUMENT";
     case LookupStatus::UnknownFrame: return "UNKNOWN_FRAME";
     case LookupStatus::NotConnected: return "NOT_CONNECTED";
-    case LookupStatus::Stale: return "STALE";
+    case LookupStatus::Uncalibrated: return "UNCALIBRATED";
+    case LookupStatus::NoData: return "NO_DATA";
     case LookupStatus::Missing: return "MISSING";
+    case LookupStatus::Stale: return "STALE";
     case LookupStatus::Extrapolation: return "EXTRAPOLATION";
     case LookupStatus::Gap: return "GAP";
+    case LookupStatus::NonFinite: return "NON_FINITE";
   }
   return "UNKNOWN_STATUS";
 }
-
-// ---------------------------------------------------------------------------------------------------------------
-// Tracked buffer: a ring of samples, oldest at head, capacity a power of two that grows up to max_samples.
-
-struct FrameGraph::TrackedBuffer {
-  mutable std::shared_mutex mutex;
-  TrackedEdgeConfig config;
-  std::vector<TrackedSample> ring;
-  std::size_t head = 0;
-  std::size_t count = 0;
-  std::uint64_t repeated_stamps = 0;
-  std::uint64_t dropped_out_of_order = 0;
-  // The last covariance that passed checkCovariance (trackers mostly resend the same one).
-  Mat6 checked_covariance = Mat6::Zero();
-  bool has_checked_covariance = false;
-
-  const TrackedSample& at(std::size_t i) const { return ring[(head + i) & (ring.size() - 1)]; }
-  TrackedSample& at(std::size_t i) { return ring[(head + i) & (ring.size() - 1)]; }
-  const TrackedSample& newest() const { return at(count - 1); }
-  const TrackedSample& oldest() const { return at(0); }
-
-  void clear() {
-    head = 0;
-    count = 0;
-  }
-
-  void popFront() {
-    head = (head + 1) & (ring.size() - 1);
-    --count;
-  }
-
-  void pushBack(const TrackedSample& s) {
-    if (count == config.max_samples) popFront();
-    if (count == ring.size()) grow();
-    ring[(head + count) & (ring.size() - 1)] = s;
-    ++count;
-  }
-
-  void grow() {
-    const std::size_t cap = std::max<std::size_t>(16, 2 * ring.size());
-    std::vector<TrackedSample> bigger(std::min(cap, nextPowerOfTwo(config.max_samples)));
-    for (std::size_t i = 0; i < count; ++i) bigger[i] = at(i);
-    ring.swap(bigger);
-    head = 0;
-  }
-
-  void prune() {
-    const Stamp keep_from = newest().stamp - config.buffer_duration;
-    while (count > 1 && oldest().stamp < keep_from) popFront();
-  }
-
-  /// Index of the first sample with stamp >= t (count when none).
-  std::size_t lowerBound(Stamp t) const {
-    std::size_t lo = 0, hi = count;
-    while (lo < hi) {
-      const std::size_t mid = (lo + hi) / 2;
-      if (at(mid).stamp < t) lo = mid + 1; else hi = mid;
-    }
-    return lo;
-  }
-};
 
 struct FrameGraph::Frame {
   std::string name;
   FrameId parent = kNoFrame;
   EdgeKind kind = EdgeKind::None;
-  // Static edge parent -> this frame.
+  // Static or placeholder edge parent -> this frame: the transform used in chains and its description.
   UncertainTransform T_static;
-  Mat6 static_covariance = Mat6::Zero();
-  std::optional<Vec6> static_bounds;
-  StaticProvenance provenance;
+  StaticEdge description;
   // Tracked edge parent -> this frame (kept across reconfiguration; reset when the edge is removed).
-  std::unique_ptr<TrackedBuffer> tracked;
+  std::unique_ptr<TrackedPoseBuffer> tracked;
+  std::atomic<std::uint64_t> rejected_future{0};
+  // Joint edge parent -> this frame.
+  std::shared_ptr<JointEdgeSource> joint;
+  std::size_t joint_index = 0;
+
+  bool buffered() const { return kind == EdgeKind::Tracked || kind == EdgeKind::Joint; }
+  bool newestStamp(Stamp& out) const {
+    return kind == EdgeKind::Tracked ? tracked->buffer().newestStamp(out) : joint->newestStamp(out);
+  }
 };
 
 // ---------------------------------------------------------------------------------------------------------------
+// Frames and edges
 
 FrameGraph::FrameGraph(FrameGraphConfig config)
     : config_(config), serial_(g_next_graph_serial.fetch_add(1, std::memory_order_relaxed)) {
   if (!(std::isfinite(config_.time_jump_tolerance) && config_.time_jump_tolerance >= 0.0)) {
     throw InvalidInputError("time_jump_tolerance must be finite and >= 0, got " +
                             fmtTime(config_.time_jump_tolerance));
+  }
+  if (!(std::isfinite(config_.bound_sigmas) && config_.bound_sigmas >= 0.0)) {
+    throw InvalidInputError("bound_sigmas must be finite and >= 0, got " + fmtTime(config_.bound_sigmas));
+  }
+  if (!(std::isfinite(config_.future_tolerance) && config_.future_tolerance >= 0.0)) {
+    throw InvalidInputError("future_tolerance must be finite and >= 0, got " + fmtTime(config_.future_tolerance));
   }
 }
 
@@ -160,9 +150,11 @@ FrameId FrameGraph::getOrAddFrameLocked(const std::string& name) {
 }
 
 FrameId FrameGraph::addFrame(const std::string& name) {
-  checkName(name, "new");
+  checkFrameName(name, "new frame");
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
-  return getOrAddFrameLocked(name);
+  const FrameId id = getOrAddFrameLocked(name);
+  bumpVersion();
+  return id;
 }
 
 FrameId FrameGraph::frameId(const std::string& name) const {
@@ -193,114 +185,117 @@ void FrameGraph::checkTreeEdgeLocked(FrameId parent, FrameId child) const {
   }
 }
 
-void FrameGraph::setStaticImpl(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                               const Mat6& covariance, const std::optional<Vec6>& bounds,
-                               const StaticProvenance& prov, bool replace) {
-  checkName(parent, "parent");
-  checkName(child, "child");
+void FrameGraph::setStaticImpl(const StaticEdge& description, const UncertainTransform& T, bool replace) {
+  const std::string& parent = description.parent;
+  const std::string& child = description.child;
+  checkFrameName(parent, "parent");
+  checkFrameName(child, "child");
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
   // Frames created for a refused edge stay as roots: harmless, and ids stay stable.
   const FrameId p = getOrAddFrameLocked(parent);
   const FrameId c = getOrAddFrameLocked(child);
   Frame& fc = *frames_[c];
-  {
-    if (replace) {
-      if (fc.kind == EdgeKind::None) {
-        throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child +
-                                 "' has no parent edge (use addStatic)");
-      }
-      if (fc.kind == EdgeKind::Tracked) {
-        throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child +
-                                 "' is tracked from '" + frames_[fc.parent]->name + "' (the tracker owns it)");
-      }
-    } else if (fc.kind != EdgeKind::None) {
-      throw TreeStructureError("edge '" + parent + "' -> '" + child + "' would give '" + child +
-                               "' a second parent (it already has '" + frames_[fc.parent]->name + "')");
+  if (replace) {
+    if (fc.kind == EdgeKind::None) {
+      throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child +
+                               "' has no parent edge (use addStatic)");
     }
-    checkTreeEdgeLocked(p, c);
+    if (fc.kind == EdgeKind::Tracked || fc.kind == EdgeKind::Joint) {
+      throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child + "' is " +
+                               (fc.kind == EdgeKind::Tracked ? "tracked" : "a robot joint's child") + " from '" +
+                               frames_[fc.parent]->name + "' (the " +
+                               (fc.kind == EdgeKind::Tracked ? "tracker" : "robot") + " owns it)");
+    }
+  } else if (fc.kind != EdgeKind::None) {
+    throw TreeStructureError("edge '" + parent + "' -> '" + child + "' would give '" + child +
+                             "' a second parent (it already has '" + frames_[fc.parent]->name + "')");
   }
+  checkTreeEdgeLocked(p, c);
   fc.parent = p;
-  fc.kind = EdgeKind::Static;
+  fc.kind = description.placeholder ? EdgeKind::Placeholder : EdgeKind::Static;
   fc.T_static = T;
-  fc.static_covariance = covariance;
-  fc.static_bounds = bounds;
-  fc.provenance = prov;
+  fc.description = description;
   fc.tracked.reset();
+  fc.joint.reset();
   bumpVersion();
 }
 
 namespace {
-// A static edge from R, t and a message-convention covariance, validated; the error names the edge.
-UncertainTransform validatedStaticEdge(const std::string& parent, const std::string& child, const Mat3& R,
-                                       const Vec3& t, const Mat6& covariance, const std::optional<Vec6>& bounds) {
+// The transform of a static edge description, validated; the error names the edge.
+UncertainTransform validatedStaticEdge(const StaticEdge& e, double bound_sigmas) {
   try {
-    return UncertainTransform::fromMessage(R, t, covariance, bounds);
-  } catch (const InvalidInputError& e) {
-    throw InvalidInputError("static edge '" + parent + "' -> '" + child + "': " + e.what());
+    return UncertainTransform::fromMessage(e.rotation, e.translation, e.covariance, e.bounds, bound_sigmas);
+  } catch (const InvalidInputError& ex) {
+    throw InvalidInputError("static edge " + e.name() + ": " + ex.what());
   }
+}
+
+StaticEdge describe(const std::string& parent, const std::string& child, const UncertainTransform& T,
+                    const Provenance& provenance) {
+  StaticEdge e;
+  e.parent = parent;
+  e.child = child;
+  e.rotation = T.rotation();
+  e.translation = T.translation();
+  e.covariance = T.messageCovariance();
+  e.provenance = provenance;
+  return e;
+}
+
+StaticEdge describe(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
+                    const Mat6& covariance, const std::optional<Vec6>& bounds, const Provenance& provenance) {
+  StaticEdge e;
+  e.parent = parent;
+  e.child = child;
+  e.rotation = R;
+  e.translation = t;
+  e.covariance = covariance;
+  e.bounds = bounds;
+  e.provenance = provenance;
+  return e;
 }
 }  // namespace
 
-void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                           const StaticProvenance& provenance) {
-  setStaticImpl(parent, child, T, T.messageCovariance(), std::nullopt, provenance, false);
+void FrameGraph::addStatic(const StaticEdge& edge) {
+  setStaticImpl(edge, validatedStaticEdge(edge, config_.bound_sigmas), false);
 }
 
-void FrameGraph::addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                           const Mat6& covariance, const std::optional<Vec6>& bounds,
-                           const StaticProvenance& provenance) {
-  setStaticImpl(parent, child, validatedStaticEdge(parent, child, R, t, covariance, bounds), covariance, bounds,
-                provenance, false);
+void FrameGraph::replaceStatic(const StaticEdge& edge) {
+  setStaticImpl(edge, validatedStaticEdge(edge, config_.bound_sigmas), true);
+}
+
+void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
+                           const Provenance& provenance) {
+  setStaticImpl(describe(parent, child, T, provenance), T, false);
 }
 
 void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                               const StaticProvenance& provenance) {
-  setStaticImpl(parent, child, T, T.messageCovariance(), std::nullopt, provenance, true);
+                               const Provenance& provenance) {
+  setStaticImpl(describe(parent, child, T, provenance), T, true);
+}
+
+void FrameGraph::addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
+                           const Mat6& covariance, const std::optional<Vec6>& bounds, const Provenance& provenance) {
+  addStatic(describe(parent, child, R, t, covariance, bounds, provenance));
 }
 
 void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
                                const Mat6& covariance, const std::optional<Vec6>& bounds,
-                               const StaticProvenance& provenance) {
-  setStaticImpl(parent, child, validatedStaticEdge(parent, child, R, t, covariance, bounds), covariance, bounds,
-                provenance, true);
+                               const Provenance& provenance) {
+  replaceStatic(describe(parent, child, R, t, covariance, bounds, provenance));
 }
 
 void FrameGraph::setTracked(const std::string& tracker, const std::string& body, const TrackedEdgeConfig& config) {
-  checkName(tracker, "tracker");
-  checkName(body, "body");
-  const std::string edge = "tracked edge '" + tracker + "' -> '" + body + "': ";
-  auto positive = [&](double v, const char* field) {
-    if (!(std::isfinite(v) && v > 0.0)) throw InvalidInputError(edge + field + " must be finite and > 0, got " + fmtTime(v));
-  };
-  positive(config.max_age, "max_age");
-  positive(config.buffer_duration, "buffer_duration");
-  positive(config.max_interpolation_gap, "max_interpolation_gap");
-  if (!(std::isfinite(config.extrapolation_tolerance) && config.extrapolation_tolerance >= 0.0)) {
-    throw InvalidInputError(edge + "extrapolation_tolerance must be finite and >= 0, got " +
-                            fmtTime(config.extrapolation_tolerance));
-  }
-  if (config.max_samples < 2) {
-    throw InvalidInputError(edge + "max_samples must be >= 2, got " + std::to_string(config.max_samples));
-  }
-  try {
-    checkCovariance(config.default_covariance, "default_covariance");
-    if (config.bounds) {
-      checkFinite(*config.bounds, "bounds");
-      if ((config.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-    }
-    if (!(std::isfinite(config.bound_sigmas) && config.bound_sigmas >= 0.0)) {
-      throw InvalidInputError("bound_sigmas must be finite and >= 0, got " + fmtTime(config.bound_sigmas));
-    }
-  } catch (const InvalidInputError& e) {
-    throw InvalidInputError(edge + e.what());
-  }
-
+  checkFrameName(tracker, "tracker");
+  checkFrameName(body, "body");
+  checkTrackedConfig("tracked edge '" + tracker + "' -> '" + body + "': ", config);
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId p = getOrAddFrameLocked(tracker);
   const FrameId c = getOrAddFrameLocked(body);
   Frame& fc = *frames_[c];
-  if (fc.kind == EdgeKind::Static) {
-    throw TreeStructureError("cannot track '" + body + "' from '" + tracker + "': it has a static edge from '" +
+  if (fc.kind == EdgeKind::Static || fc.kind == EdgeKind::Placeholder || fc.kind == EdgeKind::Joint) {
+    throw TreeStructureError("cannot track '" + body + "' from '" + tracker + "': it has a " +
+                             (fc.kind == EdgeKind::Joint ? "joint" : "static") + " edge from '" +
                              frames_[fc.parent]->name + "' (remove it first)");
   }
   if (fc.kind == EdgeKind::Tracked && fc.parent != p) {
@@ -308,18 +303,34 @@ void FrameGraph::setTracked(const std::string& tracker, const std::string& body,
                              "' a second parent (it is tracked from '" + frames_[fc.parent]->name + "')");
   }
   checkTreeEdgeLocked(p, c);
-  if (!fc.tracked) fc.tracked = std::make_unique<TrackedBuffer>();
-  TrackedBuffer& b = *fc.tracked;
-  std::unique_lock<std::shared_mutex> edge_lock(b.mutex);
-  const bool shrink = config.max_samples < b.config.max_samples;
-  b.config = config;
-  b.has_checked_covariance = false;
-  if (shrink) {
-    while (b.count > config.max_samples) b.popFront();
+  if (fc.tracked) {
+    fc.tracked->reconfigure(config);
+  } else {
+    fc.tracked = std::make_unique<TrackedPoseBuffer>(config);
   }
-  if (b.count > 0) b.prune();
   fc.parent = p;
   fc.kind = EdgeKind::Tracked;
+  bumpVersion();
+}
+
+void FrameGraph::setJoint(const std::string& parent, const std::string& child, std::shared_ptr<JointEdgeSource> source,
+                          std::size_t index) {
+  checkFrameName(parent, "joint parent link");
+  checkFrameName(child, "joint child link");
+  if (!source) throw InvalidInputError("joint edge '" + parent + "' -> '" + child + "': no joint source");
+  std::unique_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId p = getOrAddFrameLocked(parent);
+  const FrameId c = getOrAddFrameLocked(child);
+  Frame& fc = *frames_[c];
+  if (fc.kind != EdgeKind::None && !(fc.kind == EdgeKind::Joint && fc.parent == p)) {
+    throw TreeStructureError("joint edge '" + parent + "' -> '" + child + "' would give '" + child +
+                             "' a second parent (it already has '" + frames_[fc.parent]->name + "')");
+  }
+  checkTreeEdgeLocked(p, c);
+  fc.parent = p;
+  fc.kind = EdgeKind::Joint;
+  fc.joint = std::move(source);
+  fc.joint_index = index;
   bumpVersion();
 }
 
@@ -333,13 +344,14 @@ void FrameGraph::removeEdge(const std::string& parent, const std::string& child)
   fc.parent = kNoFrame;
   fc.kind = EdgeKind::None;
   fc.T_static = UncertainTransform();
-  fc.static_bounds.reset();
+  fc.description = StaticEdge();
   fc.tracked.reset();
+  fc.joint.reset();
   bumpVersion();
 }
 
 // ---------------------------------------------------------------------------------------------------------------
-// Tracker input
+// Tracker input and the clock
 
 bool FrameGraph::advanceClock(Stamp stamp) {
   Stamp current = now_.load(std::memory_order_acquire);
@@ -353,12 +365,10 @@ bool FrameGraph::advanceClock(Stamp stamp) {
   }
 }
 
-void FrameGraph::clearTrackedBuffersLocked(Stamp new_now) {
+void FrameGraph::clearBuffersLocked(Stamp new_now) {
   for (auto& f : frames_) {
-    if (f->tracked) {
-      std::unique_lock<std::shared_mutex> edge_lock(f->tracked->mutex);
-      f->tracked->clear();
-    }
+    if (f->tracked) f->tracked->clear();
+    if (f->joint) f->joint->clear();  // a chain's joints share one buffer: clearing it twice is harmless
   }
   now_.store(new_now, std::memory_order_release);
   time_jumps_.fetch_add(1, std::memory_order_relaxed);
@@ -367,73 +377,69 @@ void FrameGraph::clearTrackedBuffersLocked(Stamp new_now) {
 
 InsertResult FrameGraph::setCurrentTime(Stamp now) {
   if (!std::isfinite(now)) throw InvalidInputError("current time is not finite (" + fmtTime(now) + ")");
-  if (advanceClock(now)) return InsertResult::Inserted;
+  if (config_.external_clock) {
+    // The clock is the caller's: it may move back by less than the tolerance (a slower clock source).
+    const Stamp current = now_.load(std::memory_order_acquire);
+    if (now >= current - config_.time_jump_tolerance) {
+      if (now != current) {
+        now_.store(now, std::memory_order_release);
+        bumpVersion();
+      }
+      return InsertResult::Inserted;
+    }
+  } else if (advanceClock(now)) {
+    return InsertResult::Inserted;
+  }
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
-  if (advanceClock(now)) return InsertResult::Inserted;  // someone else handled the jump
-  clearTrackedBuffersLocked(now);
+  if (now >= now_.load(std::memory_order_acquire) - config_.time_jump_tolerance) {
+    return InsertResult::Inserted;  // someone else handled the jump
+  }
+  clearBuffersLocked(now);
   return InsertResult::TimeJumpCleared;
 }
 
-InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sample, bool check_covariance) {
-  auto insert = [&](TrackedBuffer& b) {
-    std::unique_lock<std::shared_mutex> edge_lock(b.mutex);
-    if (!check_covariance && sample.valid) sample.covariance = b.config.default_covariance;
-    if (b.count > 0) {
-      const Stamp newest = b.newest().stamp;
-      if (std::abs(sample.stamp - newest) <= kSameStampTolerance) {
-        b.at(b.count - 1) = sample;
-        ++b.repeated_stamps;
-        bumpVersion();
-        return InsertResult::RepeatedStampReplaced;
-      }
-      if (sample.stamp < newest) {
-        ++b.dropped_out_of_order;
-        return InsertResult::DroppedOutOfOrder;
-      }
-    }
-    b.pushBack(sample);
-    b.prune();
-    bumpVersion();
-    return InsertResult::Inserted;
-  };
-  auto findBuffer = [&]() -> TrackedBuffer& {
-    const FrameId c = findFrameLocked(body);
-    if (c == kNoFrame) throw UnknownFrameError("tracked sample for unknown frame '" + body + "'");
-    Frame& f = *frames_[c];
-    if (f.kind != EdgeKind::Tracked) {
-      throw TreeStructureError("tracked sample for '" + body + "', which has no tracked edge (declare it with setTracked)");
-    }
-    return *f.tracked;
-  };
-  auto validateCovariance = [&](TrackedBuffer& b) {
-    if (!check_covariance || !sample.valid) return;
-    {
-      std::shared_lock<std::shared_mutex> edge_lock(b.mutex);
-      if (b.has_checked_covariance && b.checked_covariance == sample.covariance) return;
-    }
-    try {
-      checkCovariance(sample.covariance, "covariance");
-    } catch (const InvalidInputError& e) {
-      throw InvalidInputError("tracked sample of '" + body + "' at " + fmtTime(sample.stamp) + ": " + e.what());
-    }
-    std::unique_lock<std::shared_mutex> edge_lock(b.mutex);
-    b.checked_covariance = sample.covariance;
-    b.has_checked_covariance = true;
-  };
-
-  {
-    std::shared_lock<std::shared_mutex> lock(topology_mutex_);
-    TrackedBuffer& b = findBuffer();
-    validateCovariance(b);
-    if (advanceClock(sample.stamp)) return insert(b);
+InsertResult FrameGraph::admitStamp(Stamp stamp) {
+  if (config_.external_clock) {
+    const Stamp current = now();
+    return (current > 0.0 && stamp > current + config_.future_tolerance) ? InsertResult::RejectedFuture
+                                                                         : InsertResult::Inserted;
   }
-  // Backwards time jump: clear every tracked buffer under the exclusive topology lock.
-  std::unique_lock<std::shared_mutex> lock(topology_mutex_);
-  TrackedBuffer& b = findBuffer();
-  if (advanceClock(sample.stamp)) return insert(b);
-  clearTrackedBuffersLocked(sample.stamp);
-  insert(b);
-  return InsertResult::TimeJumpCleared;
+  advanceClock(stamp);  // a lagging sample never clears the others: only setCurrentTime decides a jump
+  return InsertResult::Inserted;
+}
+
+InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sample, bool check_covariance) {
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId c = findFrameLocked(body);
+  if (c == kNoFrame) throw UnknownFrameError("tracked sample for unknown frame '" + body + "'");
+  Frame& f = *frames_[c];
+  if (f.kind != EdgeKind::Tracked) {
+    throw TreeStructureError("tracked sample for '" + body + "', which has no tracked edge (declare it with setTracked)");
+  }
+  TrackedPoseBuffer& b = *f.tracked;
+  if (sample.valid) {
+    if (!check_covariance) {
+      sample.covariance = b.config().default_covariance;
+    } else if (!b.covarianceAlreadyChecked(sample.covariance)) {
+      try {
+        checkCovariance(sample.covariance, "covariance");
+      } catch (const InvalidInputError& e) {
+        throw InvalidInputError("tracked sample of '" + body + "' at " + fmtTime(sample.stamp) + ": " + e.what());
+      }
+      b.rememberCheckedCovariance(sample.covariance);
+    }
+  }
+  if (admitStamp(sample.stamp) == InsertResult::RejectedFuture) {
+    if (!sample.valid) {
+      sample.stamp = now();  // a lost report is never refused: the body is lost now
+    } else {
+      f.rejected_future.fetch_add(1, std::memory_order_relaxed);
+      return InsertResult::RejectedFuture;
+    }
+  }
+  const InsertResult r = b.insert(sample);
+  if (r != InsertResult::DroppedOutOfOrder) bumpVersion();
+  return r;
 }
 
 InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, const Mat3& R, const Vec3& t,
@@ -501,10 +507,7 @@ std::uint64_t FrameGraph::repeatedStamps() const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   std::uint64_t n = 0;
   for (const auto& f : frames_) {
-    if (f->tracked) {
-      std::shared_lock<std::shared_mutex> edge_lock(f->tracked->mutex);
-      n += f->tracked->repeated_stamps;
-    }
+    if (f->tracked) n += f->tracked->buffer().counters().repeated_stamps;
   }
   return n;
 }
@@ -532,259 +535,26 @@ Scratch& scratch() {
   return s;
 }
 
+bool finiteReport(const LookupResult& r) {
+  const ErrorFigures& p = r.point.position;
+  const ErrorFigures& o = r.point.orientation;
+  return r.point.point.position.allFinite() && r.point.point.covariance.allFinite() &&
+         std::isfinite(p.rms) && std::isfinite(p.bound) && std::isfinite(p.worst_case) && std::isfinite(o.rms) &&
+         std::isfinite(o.bound) && std::isfinite(o.worst_case) && r.T_target_source.covariance().allFinite();
+}
+
 }  // namespace
 
 void FrameGraph::tryLookup(const std::string& target, const std::string& source, Stamp time,
                            const Vec3& point_source, double confidence, LookupResult& out) const noexcept {
-  out.status = LookupStatus::Ok;
-  out.path.clear();
-  out.stamp = 0.0;
-  out.offending_child = out.offending_parent = kNoFrame;
-  out.age = out.max_age = 0.0;
-  out.requested_time = time;
-  out.available_begin = out.available_end = 0.0;
-  out.message.clear();
   try {
-    auto fail = [&](LookupStatus status, std::string message) {
-      out.status = status;
-      out.message = std::move(message);
-    };
-    if (target.empty() || source.empty()) {
-      return fail(LookupStatus::InvalidArgument, std::string(target.empty() ? "target" : "source") +
-                                                     " frame name is empty");
+    for (int attempt = 0; attempt < kLookupAttempts; ++attempt) {
+      if (lookupOnce(target, source, time, point_source, confidence, out)) return;
     }
-    if (!std::isfinite(time)) return fail(LookupStatus::InvalidArgument, "query time is not finite");
-    if (!point_source.allFinite()) {
-      std::ostringstream s;
-      s << "query point in '" << source << "' is not finite: [" << point_source.transpose() << "]";
-      return fail(LookupStatus::InvalidArgument, s.str());
-    }
-    if (confidence == 0.0) confidence = kDefaultConfidence;
-    if (!(confidence > 0.0 && confidence < 1.0)) {
-      return fail(LookupStatus::InvalidArgument, "confidence must be in (0, 1), got " + fmtTime(confidence));
-    }
-
-    // The memo: the same query on an unchanged graph (no insert, clock change or structural change since)
-    // returns the same answer. The version is read before computing and bumped after every mutation, so a
-    // result is tagged with a version no newer than the data it saw.
-    Scratch& sc = scratch();
-    const std::uint64_t version = version_.load(std::memory_order_acquire);
-    if (config_.memoize_lookups && sc.memo_graph == serial_ && sc.memo_version == version &&
-        sc.memo_time == time && sc.memo_confidence == confidence && sc.memo_point == point_source &&
-        sc.memo_source == source && sc.memo_target == target) {
-      out = sc.memo_result;
-      return;
-    }
-
-    std::shared_lock<std::shared_mutex> lock(topology_mutex_);
-    const FrameId s_id = findFrameLocked(source);
-    const FrameId t_id = findFrameLocked(target);
-    if (s_id == kNoFrame || t_id == kNoFrame) {
-      const std::string& name = (t_id == kNoFrame) ? target : source;
-      return fail(LookupStatus::UnknownFrame, "unknown frame '" + name + "' (" +
-                                                  (t_id == kNoFrame ? "target" : "source") + " of the query '" +
-                                                  target + "' <- '" + source + "')");
-    }
-
-    // Ancestor chains, each ending at its root.
-    auto walk = [&](FrameId id, std::vector<FrameId>& up) {
-      up.clear();
-      for (FrameId a = id; a != kNoFrame; a = frames_[a]->parent) up.push_back(a);
-    };
-    walk(s_id, sc.up_source);
-    walk(t_id, sc.up_target);
-    const std::vector<FrameId>& us = sc.up_source;
-    const std::vector<FrameId>& ut = sc.up_target;
-    if (us.back() != ut.back()) {
-      out.offending_child = s_id;
-      out.offending_parent = t_id;
-      return fail(LookupStatus::NotConnected, "frames '" + target + "' and '" + source +
-                                                  "' are not connected (their roots are '" +
-                                                  frames_[ut.back()]->name + "' and '" + frames_[us.back()]->name +
-                                                  "')");
-    }
-    std::size_t i = us.size() - 1, j = ut.size() - 1;  // us[i] == ut[j] is a common ancestor
-    while (i > 0 && j > 0 && us[i - 1] == ut[j - 1]) {
-      --i;
-      --j;
-    }
-    for (std::size_t k = 0; k <= i; ++k) out.path.push_back(us[k]);
-    for (std::size_t k = j; k-- > 0;) out.path.push_back(ut[k]);
-
-    // The query time: 0 = the oldest newest sample of the tracked edges on the chain.
-    const bool latest = (time == 0.0);
-    Stamp t_query = time;
-    bool any_tracked = false;
-    auto edgeFail = [&](FrameId child, LookupStatus status) {
-      out.offending_child = child;
-      out.offending_parent = frames_[child]->parent;
-      out.status = status;
-    };
-    auto edgeName = [&](FrameId child) {
-      return "'" + frames_[frames_[child]->parent]->name + "' -> '" + frames_[child]->name + "'";
-    };
-    auto missing = [&](FrameId child, const char* why) {
-      edgeFail(child, LookupStatus::Missing);
-      out.message = "tracked edge " + edgeName(child) + " is MISSING: " + why;
-    };
-    if (latest) {
-      Stamp common = std::numeric_limits<Stamp>::infinity();
-      auto scan = [&](const std::vector<FrameId>& up, std::size_t n) {
-        for (std::size_t k = 0; k < n; ++k) {
-          const Frame& f = *frames_[up[k]];
-          if (f.kind != EdgeKind::Tracked) continue;
-          any_tracked = true;
-          std::shared_lock<std::shared_mutex> edge_lock(f.tracked->mutex);
-          if (f.tracked->count == 0) {
-            missing(up[k], "no sample received yet");
-            return false;
-          }
-          common = std::min(common, f.tracked->newest().stamp);
-        }
-        return true;
-      };
-      if (!scan(us, i) || !scan(ut, j)) return;
-      t_query = any_tracked ? common : 0.0;
-    }
-    out.stamp = t_query;
-    const Stamp now_stamp = now();
-
-    // Evaluate one edge: T_parent_child at t_query, or a failure status.
-    // Static edges are used in place (no copy): `use` points at the edge's transform or at T.
-    auto evaluate = [&](FrameId child, UncertainTransform& T, const UncertainTransform*& use) -> bool {
-      const Frame& f = *frames_[child];
-      if (f.kind == EdgeKind::Static) {
-        use = &f.T_static;
-        return true;
-      }
-      use = &T;
-      const TrackedBuffer& b = *f.tracked;
-      const TrackedEdgeConfig& cfg = b.config;  // changed only under the exclusive topology lock
-      TrackedSample s0, s1;
-      double w = 0.0;  // weight of s1
-      bool interpolate = false;
-      {
-        std::shared_lock<std::shared_mutex> edge_lock(b.mutex);
-        if (b.count == 0) {
-          missing(child, "no sample received yet");
-          return false;
-        }
-        const TrackedSample& newest = b.newest();
-        const TrackedSample& oldest = b.oldest();
-        const double age = (latest ? now_stamp : t_query) - newest.stamp;
-        // A lost report is the edge's current state: it makes latest queries (and any query at or after
-        // it) MISSING until a newer valid sample.
-        if (!newest.valid && (latest || t_query >= newest.stamp - kSameStampTolerance)) {
-          missing(child, "the tracker reported the body lost");
-          out.message += " at " + fmtTime(newest.stamp);
-          return false;
-        }
-        if (age > cfg.max_age) {
-          edgeFail(child, LookupStatus::Stale);
-          out.age = age;
-          out.max_age = cfg.max_age;
-          out.available_begin = oldest.stamp;
-          out.available_end = newest.stamp;
-          out.message = "tracked edge " + edgeName(child) + " is STALE: newest sample " + fmtTime(newest.stamp) +
-                        " is " + fmtTime(age) + " s old (max_age " + fmtTime(cfg.max_age) + " s)";
-          return false;
-        }
-        const double tol = cfg.extrapolation_tolerance;
-        if (t_query > newest.stamp + tol || t_query < oldest.stamp - tol) {
-          edgeFail(child, LookupStatus::Extrapolation);
-          out.available_begin = oldest.stamp;
-          out.available_end = newest.stamp;
-          out.message = "tracked edge " + edgeName(child) + ": time " + fmtTime(t_query) +
-                        " is outside the buffered range [" + fmtTime(oldest.stamp) + ", " + fmtTime(newest.stamp) +
-                        "] (tolerance " + fmtTime(tol) + " s); refusing to extrapolate";
-          return false;
-        }
-        if (t_query >= newest.stamp - kSameStampTolerance) {
-          s0 = newest;
-        } else if (t_query <= oldest.stamp + kSameStampTolerance) {
-          s0 = oldest;
-        } else {
-          const std::size_t k = b.lowerBound(t_query);  // 0 < k < count
-          const TrackedSample& hi = b.at(k);
-          if (hi.stamp - t_query <= kSameStampTolerance) {
-            s0 = hi;
-          } else {
-            s0 = b.at(k - 1);
-            s1 = hi;
-            interpolate = true;
-          }
-        }
-      }
-      if (interpolate) {
-        if (!s0.valid || !s1.valid) {
-          missing(child, "the tracker reported the body lost");
-          out.message += " between " + fmtTime(s0.stamp) + " and " + fmtTime(s1.stamp);
-          return false;
-        }
-        const double gap = s1.stamp - s0.stamp;
-        if (gap > cfg.max_interpolation_gap) {
-          edgeFail(child, LookupStatus::Gap);
-          out.available_begin = s0.stamp;
-          out.available_end = s1.stamp;
-          out.message = "tracked edge " + edgeName(child) + ": time " + fmtTime(t_query) +
-                        " falls in a gap of " + fmtTime(gap) + " s between samples " + fmtTime(s0.stamp) + " and " +
-                        fmtTime(s1.stamp) + " (max_interpolation_gap " + fmtTime(cfg.max_interpolation_gap) + " s)";
-          return false;
-        }
-        w = (t_query - s0.stamp) / gap;
-        const Quat q = s0.q.slerp(w, s1.q).normalized();
-        const Vec3 t = (1.0 - w) * s0.t + w * s1.t;
-        const Mat6 cov = (1.0 - w) * s0.covariance + w * s1.covariance;
-        std::optional<Vec6> bounds = cfg.bounds;
-        if (!bounds) {
-          // Interpolate the per-sample bounds b = k sigma (exact for the interpolated bounded error).
-          bounds = cfg.bound_sigmas * ((1.0 - w) * s0.covariance.diagonal().cwiseMax(0.0).cwiseSqrt() +
-                                       w * s1.covariance.diagonal().cwiseMax(0.0).cwiseSqrt());
-        }
-        T = UncertainTransform::fromMessageUnchecked(q.toRotationMatrix(), t, cov, bounds, cfg.bound_sigmas);
-      } else {
-        if (!s0.valid) {
-          missing(child, "the tracker reported the body lost");
-          out.message += " at " + fmtTime(s0.stamp);
-          return false;
-        }
-        T = UncertainTransform::fromMessageUnchecked(s0.R, s0.t, s0.covariance, cfg.bounds, cfg.bound_sigmas);
-      }
-      return true;
-    };
-
-    // T_common_source = T(us[i-1]) ... T(us[0]); T_common_target likewise; then T_target_source.
-    UncertainTransform edge_T;
-    const UncertainTransform* use = nullptr;
-    auto chain = [&](const std::vector<FrameId>& up, std::size_t n, UncertainTransform& T) -> bool {
-      for (std::size_t k = n; k-- > 0;) {
-        if (!evaluate(up[k], edge_T, use)) return false;
-        if (k == n - 1) T = *use; else T = T * *use;
-      }
-      return true;
-    };
-    UncertainTransform T_common_source, T_common_target;
-    if (!chain(us, i, T_common_source)) return;
-    if (!chain(ut, j, T_common_target)) return;
-    if (j == 0) {
-      out.T_target_source = std::move(T_common_source);
-    } else if (i == 0) {
-      out.T_target_source = T_common_target.inverse();
-    } else {
-      out.T_target_source = T_common_target.inverseTimes(T_common_source);  // one propagation, not two
-    }
-    lock.unlock();
-    out.point = pointErrorReport(out.T_target_source, point_source, confidence);
-    if (config_.memoize_lookups) {
-      sc.memo_graph = serial_;
-      sc.memo_version = version;
-      sc.memo_target = target;
-      sc.memo_source = source;
-      sc.memo_time = time;
-      sc.memo_point = point_source;
-      sc.memo_confidence = confidence;
-      sc.memo_result = out;
-    }
+    out.status = LookupStatus::Extrapolation;
+    out.stamp = now();
+    out.message = "lookup '" + target + "' <- '" + source + "': the tracked data moved on faster than the lookup " +
+                  "could read it (" + std::to_string(kLookupAttempts) + " attempts); refusing to extrapolate";
   } catch (const std::exception& e) {
     out.status = LookupStatus::InvalidArgument;
     out.message = std::string("lookup '") + target + "' <- '" + source + "' failed: " + e.what();
@@ -792,6 +562,236 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
     out.status = LookupStatus::InvalidArgument;
     out.message = "lookup failed with an unknown exception";
   }
+}
+
+bool FrameGraph::lookupOnce(const std::string& target, const std::string& source, Stamp time,
+                            const Vec3& point_source, double confidence, LookupResult& out) const {
+  out.status = LookupStatus::Ok;
+  out.path.clear();
+  out.path_names.clear();
+  out.stamp = 0.0;
+  out.max_interpolated_rotation = 0.0;
+  out.warning.clear();
+  out.offending_child = out.offending_parent = kNoFrame;
+  out.age = out.max_age = 0.0;
+  out.requested_time = time;
+  out.available_begin = out.available_end = 0.0;
+  out.message.clear();
+  auto fail = [&](LookupStatus status, std::string message) {
+    out.status = status;
+    out.message = std::move(message);
+    out.stamp = time == 0.0 ? now() : time;
+    return true;
+  };
+  if (target.empty() || source.empty()) {
+    return fail(LookupStatus::InvalidArgument, std::string(target.empty() ? "target" : "source") +
+                                                   " frame name is empty");
+  }
+  if (!std::isfinite(time)) return fail(LookupStatus::InvalidArgument, "query time is not finite");
+  if (!point_source.allFinite()) {
+    std::ostringstream s;
+    s << "query point in '" << source << "' is not finite: [" << point_source.transpose() << "]";
+    return fail(LookupStatus::InvalidArgument, s.str());
+  }
+  if (confidence == 0.0) confidence = kDefaultConfidence;
+  if (!(confidence > 0.0 && confidence < 1.0)) {
+    return fail(LookupStatus::InvalidArgument, "confidence must be in (0, 1), got " + fmtTime(confidence));
+  }
+
+  // The memo: the same query on an unchanged graph (no insert, clock change or structural change since)
+  // returns the same answer. The version is read before computing and bumped after every mutation, so a
+  // result is tagged with a version no newer than the data it saw.
+  Scratch& sc = scratch();
+  const std::uint64_t version = version_.load(std::memory_order_acquire);
+  if (config_.memoize_lookups && sc.memo_graph == serial_ && sc.memo_version == version && sc.memo_time == time &&
+      sc.memo_confidence == confidence && sc.memo_point == point_source && sc.memo_source == source &&
+      sc.memo_target == target) {
+    out = sc.memo_result;
+    return true;
+  }
+
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId s_id = findFrameLocked(source);
+  const FrameId t_id = findFrameLocked(target);
+  if (s_id == kNoFrame || t_id == kNoFrame) {
+    const std::string& name = (t_id == kNoFrame) ? target : source;
+    return fail(LookupStatus::UnknownFrame, "unknown frame '" + name + "' (" +
+                                                (t_id == kNoFrame ? "target" : "source") + " of the query '" +
+                                                target + "' <- '" + source + "')");
+  }
+
+  // Ancestor chains, each ending at its root.
+  auto walk = [&](FrameId id, std::vector<FrameId>& up) {
+    up.clear();
+    for (FrameId a = id; a != kNoFrame; a = frames_[a]->parent) up.push_back(a);
+  };
+  walk(s_id, sc.up_source);
+  walk(t_id, sc.up_target);
+  const std::vector<FrameId>& us = sc.up_source;
+  const std::vector<FrameId>& ut = sc.up_target;
+  if (us.back() != ut.back()) {
+    out.offending_child = s_id;
+    out.offending_parent = t_id;
+    return fail(LookupStatus::NotConnected, "frames '" + target + "' and '" + source +
+                                                "' are not connected (their roots are '" + frames_[ut.back()]->name +
+                                                "' and '" + frames_[us.back()]->name + "')");
+  }
+  std::size_t i = us.size() - 1, j = ut.size() - 1;  // us[i] == ut[j] is a common ancestor
+  while (i > 0 && j > 0 && us[i - 1] == ut[j - 1]) {
+    --i;
+    --j;
+  }
+  for (std::size_t k = 0; k <= i; ++k) out.path.push_back(us[k]);
+  for (std::size_t k = j; k-- > 0;) out.path.push_back(ut[k]);
+  out.path_names.resize(out.path.size());
+  for (std::size_t k = 0; k < out.path.size(); ++k) out.path_names[k] = frames_[out.path[k]]->name;
+
+  auto edgeName = [&](FrameId child) {
+    return "'" + frames_[frames_[child]->parent]->name + "' -> '" + frames_[child]->name + "'";
+  };
+  auto edgeFail = [&](FrameId child, LookupStatus status, std::string message) {
+    out.offending_child = child;
+    out.offending_parent = frames_[child]->parent;
+    return fail(status, std::move(message));
+  };
+
+  // Placeholders first: whatever the data, a chain through one is not calibrated.
+  for (const auto& [up, n] : {std::pair<const std::vector<FrameId>*, std::size_t>{&us, i}, {&ut, j}}) {
+    for (std::size_t k = 0; k < n; ++k) {
+      if (frames_[(*up)[k]]->kind == EdgeKind::Placeholder) {
+        return edgeFail((*up)[k], LookupStatus::Uncalibrated,
+                        "edge " + edgeName((*up)[k]) + " is only a placeholder (UNCALIBRATED): register or calibrate it "
+                        "first (register_points / calibrate_pivot / set_transform)");
+      }
+    }
+  }
+
+  // The query time: 0 = the oldest newest sample of the buffered edges on the chain.
+  const bool latest = (time == 0.0);
+  Stamp t_query = time;
+  if (latest) {
+    Stamp common = std::numeric_limits<Stamp>::infinity();
+    bool any = false;
+    for (const auto& [up, n] : {std::pair<const std::vector<FrameId>*, std::size_t>{&us, i}, {&ut, j}}) {
+      for (std::size_t k = 0; k < n; ++k) {
+        const Frame& f = *frames_[(*up)[k]];
+        if (!f.buffered()) continue;
+        any = true;
+        Stamp newest = 0.0;
+        if (!f.newestStamp(newest)) {
+          return edgeFail((*up)[k], LookupStatus::NoData,
+                          std::string(f.kind == EdgeKind::Tracked ? "tracked" : "joint") + " edge " +
+                              edgeName((*up)[k]) + " has NO_DATA: no sample received yet");
+        }
+        common = std::min(common, newest);
+      }
+    }
+    t_query = any ? common : 0.0;
+  }
+  const Stamp now_stamp = now();
+  bool moved = false;  // the common time left a buffer between the two reads (see the header)
+
+  // Evaluate one edge: T_parent_child at t_query, or a failure status. Static edges are used in place.
+  auto evaluate = [&](FrameId child, UncertainTransform& T, const UncertainTransform*& use) -> bool {
+    const Frame& f = *frames_[child];
+    if (f.kind == EdgeKind::Static) {
+      use = &f.T_static;
+      return true;
+    }
+    use = &T;
+    BufferFailure bf;
+    double rotation = 0.0;
+    const BufferStatus st = f.kind == EdgeKind::Tracked
+                                ? f.tracked->evaluateAt(t_query, latest, now_stamp, T, bf, rotation)
+                                : f.joint->evaluateJoint(f.joint_index, t_query, latest, now_stamp, T, bf);
+    if (st == BufferStatus::Ok) {
+      if (rotation > out.max_interpolated_rotation) {
+        out.max_interpolated_rotation = rotation;
+        if (rotation > f.tracked->config().max_rotation_warning) {
+          out.warning = "interpolated across " + fmtTime(rotation * 180.0 / M_PI) + " deg of rotation on " +
+                        edgeName(child) + " (max_rotation_warning " +
+                        fmtTime(f.tracked->config().max_rotation_warning * 180.0 / M_PI) + " deg)";
+        }
+      }
+      return true;
+    }
+    if (latest && st == BufferStatus::Extrapolation && t_query < bf.begin) {
+      moved = true;
+      return false;
+    }
+    const std::string kind = f.kind == EdgeKind::Tracked ? "tracked edge " : "joint edge ";
+    std::string message;
+    switch (st) {
+      case BufferStatus::NoData: message = kind + edgeName(child) + " has NO_DATA: no sample received yet"; break;
+      case BufferStatus::Missing:
+        message = kind + edgeName(child) + " is MISSING: " +
+                  (f.kind == EdgeKind::Tracked ? "the tracker reported the body lost"
+                                               : "the joint state of chain '" + f.joint->chainName() +
+                                                     "' lacks a joint or holds NaN") +
+                  (bf.between ? " between " + fmtTime(bf.begin) + " and " + fmtTime(bf.end)
+                              : " at " + fmtTime(bf.lost_at));
+        break;
+      case BufferStatus::Stale:
+        out.age = bf.age;
+        out.max_age = bf.max_age;
+        message = kind + edgeName(child) + " is STALE: newest sample " + fmtTime(bf.end) + " is " +
+                  fmtTime(bf.age) + " s old (max_age " + fmtTime(bf.max_age) + " s)";
+        break;
+      case BufferStatus::Extrapolation:
+        message = kind + edgeName(child) + ": time " + fmtTime(t_query) + " is outside the buffered range [" +
+                  fmtTime(bf.begin) + ", " + fmtTime(bf.end) + "]; refusing to extrapolate";
+        break;
+      case BufferStatus::Gap:
+        message = kind + edgeName(child) + ": time " + fmtTime(t_query) + " falls in a gap of " +
+                  fmtTime(bf.end - bf.begin) + " s between samples " + fmtTime(bf.begin) + " and " + fmtTime(bf.end) +
+                  " (larger than max_interpolation_gap)";
+        break;
+      case BufferStatus::Ok: break;
+    }
+    out.available_begin = bf.begin;
+    out.available_end = bf.end;
+    edgeFail(child, toLookupStatus(st), std::move(message));
+    return false;
+  };
+
+  // T_common_source = T(us[i-1]) ... T(us[0]); T_common_target likewise; then T_target_source.
+  UncertainTransform edge_T;
+  const UncertainTransform* use = nullptr;
+  auto chain = [&](const std::vector<FrameId>& up, std::size_t n, UncertainTransform& T) -> bool {
+    for (std::size_t k = n; k-- > 0;) {
+      if (!evaluate(up[k], edge_T, use)) return false;
+      if (k == n - 1) T = *use; else T = T * *use;
+    }
+    return true;
+  };
+  UncertainTransform T_common_source, T_common_target;
+  if (!chain(us, i, T_common_source) || !chain(ut, j, T_common_target)) return !moved;
+  if (j == 0) {
+    out.T_target_source = std::move(T_common_source);
+  } else if (i == 0) {
+    out.T_target_source = T_common_target.inverse();
+  } else {
+    out.T_target_source = T_common_target.inverseTimes(T_common_source);  // one propagation, not two
+  }
+  lock.unlock();
+  out.stamp = t_query;
+  out.point = pointErrorReport(out.T_target_source, point_source, confidence);
+  if (!finiteReport(out)) {
+    return fail(LookupStatus::NonFinite, "lookup '" + target + "' <- '" + source +
+                                             "': the propagated covariance or a figure is not finite (a covariance "
+                                             "on the chain is too large); refusing to report it");
+  }
+  if (config_.memoize_lookups) {
+    sc.memo_graph = serial_;
+    sc.memo_version = version;
+    sc.memo_target = target;
+    sc.memo_source = source;
+    sc.memo_time = time;
+    sc.memo_point = point_source;
+    sc.memo_confidence = confidence;
+    sc.memo_result = out;
+  }
+  return true;
 }
 
 LookupResult FrameGraph::tryLookup(const std::string& target, const std::string& source, Stamp time,
@@ -804,10 +804,13 @@ LookupResult FrameGraph::tryLookup(const std::string& target, const std::string&
 void FrameGraph::throwIfFailed(const LookupResult& r) {
   switch (r.status) {
     case LookupStatus::Ok: return;
-    case LookupStatus::InvalidArgument: throw InvalidInputError(r.message);
+    case LookupStatus::InvalidArgument:
+    case LookupStatus::NonFinite: throw InvalidInputError(r.message);
     case LookupStatus::UnknownFrame: throw UnknownFrameError(r.message);
     case LookupStatus::NotConnected: throw NotConnectedError(r.message);
+    case LookupStatus::Uncalibrated: throw UncalibratedError(r.message);
     case LookupStatus::Stale: throw StaleDataError(r.message);
+    case LookupStatus::NoData:
     case LookupStatus::Missing: throw MissingDataError(r.message);
     case LookupStatus::Extrapolation:
     case LookupStatus::Gap: throw ExtrapolationError(r.message);
@@ -823,17 +826,6 @@ LookupResult FrameGraph::lookup(const std::string& target, const std::string& so
   return r;
 }
 
-std::vector<std::string> FrameGraph::pathNames(const LookupResult& result) const {
-  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
-  std::vector<std::string> names;
-  names.reserve(result.path.size());
-  for (FrameId id : result.path) {
-    if (id < 0 || static_cast<std::size_t>(id) >= frames_.size()) throw UnknownFrameError("no frame with id " + std::to_string(id));
-    names.push_back(frames_[id]->name);
-  }
-  return names;
-}
-
 // ---------------------------------------------------------------------------------------------------------------
 // Listing
 
@@ -847,32 +839,27 @@ std::vector<FrameInfo> FrameGraph::listFrames() const {
     info.name = f->name;
     info.kind = f->kind;
     if (f->parent != kNoFrame) info.parent = frames_[f->parent]->name;
-    if (f->kind == EdgeKind::Static) {
-      info.newest_stamp = f->provenance.time;
-    } else if (f->kind == EdgeKind::Tracked) {
-      std::shared_lock<std::shared_mutex> edge_lock(f->tracked->mutex);
-      const TrackedBuffer& b = *f->tracked;
-      info.sample_count = b.count;
-      if (b.count == 0) {
-        info.valid = false;
-      } else {
-        info.newest_stamp = b.newest().stamp;
-        info.age = now_stamp - info.newest_stamp;
-        info.valid = b.newest().valid && info.age <= b.config.max_age;
-      }
+    if (f->kind == EdgeKind::Static || f->kind == EdgeKind::Placeholder) {
+      info.provenance = f->description.provenance;
+      if (f->kind == EdgeKind::Placeholder) info.status = LookupStatus::Uncalibrated;
+    } else if (f->buffered()) {
+      BufferFailure bf;
+      const BufferStatus st = f->kind == EdgeKind::Tracked ? f->tracked->state(now_stamp, bf)
+                                                           : f->joint->jointState(f->joint_index, now_stamp, bf);
+      info.status = toLookupStatus(st);
+      if (f->newestStamp(info.newest_stamp)) info.age = now_stamp - info.newest_stamp;
+      if (f->kind == EdgeKind::Tracked) info.sample_count = f->tracked->buffer().counters().count;
     }
     list.push_back(std::move(info));
   }
   return list;
 }
 
-std::vector<StaticEdgeInfo> FrameGraph::staticEdges() const {
+std::vector<StaticEdge> FrameGraph::staticEdges() const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
-  std::vector<StaticEdgeInfo> edges;
+  std::vector<StaticEdge> edges;
   for (const auto& f : frames_) {
-    if (f->kind != EdgeKind::Static) continue;
-    edges.push_back(StaticEdgeInfo{frames_[f->parent]->name, f->name, f->T_static, f->static_covariance,
-                                   f->static_bounds, f->provenance});
+    if (f->kind == EdgeKind::Static || f->kind == EdgeKind::Placeholder) edges.push_back(f->description);
   }
   return edges;
 }
@@ -885,13 +872,14 @@ std::vector<TrackedEdgeInfo> FrameGraph::trackedEdges() const {
     TrackedEdgeInfo info;
     info.parent = frames_[f->parent]->name;
     info.child = f->name;
-    std::shared_lock<std::shared_mutex> edge_lock(f->tracked->mutex);
-    const TrackedBuffer& b = *f->tracked;
-    info.config = b.config;
-    if (b.count > 0) info.newest = b.newest();
-    info.sample_count = b.count;
-    info.repeated_stamps = b.repeated_stamps;
-    info.dropped_out_of_order = b.dropped_out_of_order;
+    info.config = f->tracked->config();
+    TrackedSample newest;
+    if (f->tracked->buffer().newest(newest)) info.newest = newest;
+    const auto counters = f->tracked->buffer().counters();
+    info.sample_count = counters.count;
+    info.repeated_stamps = counters.repeated_stamps;
+    info.dropped_out_of_order = counters.dropped_out_of_order;
+    info.rejected_future = f->rejected_future.load(std::memory_order_relaxed);
     edges.push_back(std::move(info));
   }
   return edges;
@@ -904,6 +892,13 @@ EdgeKind FrameGraph::edgeKind(const std::string& frame) const {
   return frames_[id]->kind;
 }
 
+std::string FrameGraph::parentOf(const std::string& frame) const {
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId id = findFrameLocked(frame);
+  if (id == kNoFrame) throw UnknownFrameError("unknown frame '" + frame + "'");
+  return frames_[id]->parent == kNoFrame ? std::string() : frames_[frames_[id]->parent]->name;
+}
+
 std::vector<TrackedSample> FrameGraph::trackedSamples(const std::string& body) const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId id = findFrameLocked(body);
@@ -911,12 +906,7 @@ std::vector<TrackedSample> FrameGraph::trackedSamples(const std::string& body) c
   if (frames_[id]->kind != EdgeKind::Tracked) {
     throw TreeStructureError("frame '" + body + "' has no tracked edge");
   }
-  const TrackedBuffer& b = *frames_[id]->tracked;
-  std::shared_lock<std::shared_mutex> edge_lock(b.mutex);
-  std::vector<TrackedSample> samples;
-  samples.reserve(b.count);
-  for (std::size_t k = 0; k < b.count; ++k) samples.push_back(b.at(k));
-  return samples;
+  return frames_[id]->tracked->buffer().samples();
 }
 
 }  // namespace surgnav

@@ -77,7 +77,7 @@ double chi3Median() {
   return m;
 }
 
-PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, const PivotCalibrationOptions& o) {
+PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& poses, const PivotCalibrationOptions& o) {
   const std::size_t N = poses.size();
   if (o.min_poses < 3 || o.min_poses_after_rejection < 3 || !(o.outlier_sigmas > 0.0) || o.max_outlier_iterations < 0 ||
       !(o.max_condition_number > 1.0) || !(o.min_angular_spread >= 0.0) || !(o.outlier_min_distance >= 0.0)) {
@@ -91,7 +91,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
   // Validate and re-orthonormalise.
   std::vector<Mat3> R(N);
   for (std::size_t k = 0; k < N; ++k) {
-    if (!poses[k].R.allFinite() || !poses[k].p.allFinite()) {
+    if (!poses[k].R.allFinite() || !poses[k].t.allFinite()) {
       throw InvalidInputError("pose " + std::to_string(k) + " is not finite");
     }
     const double dev = (poses[k].R.transpose() * poses[k].R - Mat3::Identity()).cwiseAbs().maxCoeff();
@@ -119,7 +119,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
       Rsum += R[k];
-      psum += poses[k].p;
+      psum += poses[k].t;
       ++f.n;
     }
     const int needed =
@@ -176,7 +176,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
       B.middleRows<3>(row) = R[k] - Rbar;
-      c.segment<3>(row) = pbar - poses[k].p;
+      c.segment<3>(row) = pbar - poses[k].t;
       row += 3;
     }
     f.tip = B.householderQr().solve(c);
@@ -188,7 +188,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
     const Mat3 P22 = f.ata_inv.bottomRightCorner<3, 3>();
     for (std::size_t k = 0; k < N; ++k) {
       if (!used[k]) continue;
-      const Vec3 r = R[k] * f.tip + poses[k].p - f.post;
+      const Vec3 r = R[k] * f.tip + poses[k].t - f.post;
       f.ss += r.squaredNorm();
       f.ss_axes += r.cwiseAbs2();
       f.dist[k] = r.norm();
@@ -258,7 +258,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& poses, cons
   res.angular_spread = f.spread;
   res.residual_distances.resize(N);
   for (std::size_t k = 0; k < N; ++k) {
-    res.residual_distances[k] = (R[k] * f.tip + poses[k].p - f.post).norm();
+    res.residual_distances[k] = (R[k] * f.tip + poses[k].t - f.post).norm();
   }
   res.standardized_residuals = f.stud;
   res.max_leverage = f.max_leverage;

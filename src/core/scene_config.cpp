@@ -3,7 +3,6 @@
 
 #include <yaml-cpp/yaml.h>
 
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -13,8 +12,10 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/frame_name.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
+#include "surgnav/core/yaml_reader.h"
 
 namespace surgnav {
 
@@ -28,146 +29,16 @@ std::string lineSuffix(const YAML::Node& node) {
   return " (line " + std::to_string(node.Mark().line + 1) + ")";
 }
 
-/// Error context: "<source>: <entry>: <message> (line N)".
-struct Context {
-  std::string source;
-
-  [[noreturn]] void fail(const std::string& entry, const std::string& message, const YAML::Node& at) const {
-    throw ConfigError(source + ": " + (entry.empty() ? "" : entry + ": ") + message + lineSuffix(at));
-  }
-  [[noreturn]] void fail(const std::string& entry, const std::string& message) const {
-    throw ConfigError(source + ": " + (entry.empty() ? "" : entry + ": ") + message);
-  }
-};
-
 std::string joined(const std::vector<std::string>& items) {
   std::string out;
   for (size_t i = 0; i < items.size(); ++i) out += (i ? ", " : "") + items[i];
   return out;
 }
 
-void checkKeys(const Context& ctx, const YAML::Node& node, const std::string& entry,
-               const std::vector<std::string>& allowed) {
-  if (!node.IsMap()) ctx.fail(entry, "must be a map", node);
-  for (const auto& kv : node) {
-    const std::string key = kv.first.Scalar();
-    if (std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      ctx.fail(entry, "unknown key '" + key + "' (expected one of: " + joined(allowed) + ")", kv.first);
-    }
-  }
-}
-
-std::string getString(const Context& ctx, const YAML::Node& node, const std::string& key, const std::string& entry,
-                      bool required, const std::string& fallback = "") {
-  const YAML::Node v = node[key];
-  if (!v.IsDefined() || v.IsNull()) {
-    if (required) ctx.fail(entry, "missing required key '" + key + "'", node);
-    return fallback;
-  }
-  if (!v.IsScalar()) ctx.fail(entry, "'" + key + "' must be a string", v);
-  return v.Scalar();
-}
-
-double toDouble(const Context& ctx, const YAML::Node& v, const std::string& what, const std::string& entry) {
-  double x = 0.0;
-  if (!v.IsScalar()) ctx.fail(entry, what + " must be a number", v);
-  try {
-    x = v.as<double>();
-  } catch (const YAML::Exception&) {
-    ctx.fail(entry, what + " must be a number, got '" + v.Scalar() + "'", v);
-  }
-  if (!std::isfinite(x)) ctx.fail(entry, what + " must be finite, got '" + v.Scalar() + "'", v);
-  return x;
-}
-
-double getDouble(const Context& ctx, const YAML::Node& node, const std::string& key, const std::string& entry,
-                 double fallback) {
-  const YAML::Node v = node[key];
-  if (!v.IsDefined() || v.IsNull()) return fallback;
-  return toDouble(ctx, v, "'" + key + "'", entry);
-}
-
-bool getBool(const Context& ctx, const YAML::Node& node, const std::string& key, const std::string& entry,
-             bool fallback) {
-  const YAML::Node v = node[key];
-  if (!v.IsDefined() || v.IsNull()) return fallback;
-  try {
-    return v.as<bool>();
-  } catch (const YAML::Exception&) {
-    ctx.fail(entry, "'" + key + "' must be true or false, got '" + v.Scalar() + "'", v);
-  }
-}
-
-std::vector<double> toList(const Context& ctx, const YAML::Node& v, const std::string& what,
-                           const std::string& entry, size_t size) {
-  if (!v.IsSequence()) ctx.fail(entry, what + " must be a list of " + std::to_string(size) + " numbers", v);
-  if (v.size() != size) {
-    ctx.fail(entry, what + " must have " + std::to_string(size) + " numbers, got " + std::to_string(v.size()), v);
-  }
-  std::vector<double> out;
-  for (size_t i = 0; i < v.size(); ++i) out.push_back(toDouble(ctx, v[i], what + "[" + std::to_string(i) + "]", entry));
-  return out;
-}
-
-Vec3 getVec3(const Context& ctx, const YAML::Node& node, const std::string& key, const std::string& entry,
-             const Vec3& fallback) {
-  const YAML::Node v = node[key];
-  if (!v.IsDefined() || v.IsNull()) return fallback;
-  const auto l = toList(ctx, v, "'" + key + "'", entry, 3);
-  return Vec3(l[0], l[1], l[2]);
-}
-
-std::optional<Vec6> getBounds(const Context& ctx, const YAML::Node& node, const std::string& entry) {
-  const YAML::Node v = node["bounds"];
-  if (!v.IsDefined() || v.IsNull()) return std::nullopt;
-  const auto l = toList(ctx, v, "'bounds'", entry, 6);
-  Vec6 b;
-  for (int i = 0; i < 6; ++i) {
-    if (l[i] < 0.0) ctx.fail(entry, "'bounds'[" + std::to_string(i) + "] must be >= 0, got " + std::to_string(l[i]), v);
-    b(i) = l[i];
-  }
-  return b;
-}
-
-/// `covariance: [36]` (row-major, message convention) or `sigmas: [6]` (diagonal, m and rad); zero if neither.
-Mat6 getCovariance(const Context& ctx, const YAML::Node& node, const std::string& entry) {
-  const YAML::Node c = node["covariance"];
-  const YAML::Node s = node["sigmas"];
-  const bool has_c = c.IsDefined() && !c.IsNull();
-  const bool has_s = s.IsDefined() && !s.IsNull();
-  if (has_c && has_s) ctx.fail(entry, "give either 'covariance' or 'sigmas', not both", node);
-  Mat6 C = Mat6::Zero();
-  if (has_c) {
-    const auto l = toList(ctx, c, "'covariance'", entry, 36);
-    for (int r = 0; r < 6; ++r)
-      for (int k = 0; k < 6; ++k) C(r, k) = l[6 * r + k];
-  } else if (has_s) {
-    const auto l = toList(ctx, s, "'sigmas'", entry, 6);
-    for (int i = 0; i < 6; ++i) {
-      if (l[i] < 0.0) ctx.fail(entry, "'sigmas'[" + std::to_string(i) + "] must be >= 0, got " + std::to_string(l[i]), s);
-      C(i, i) = l[i] * l[i];
-    }
-  }
-  try {
-    checkCovariance(C, "covariance");
-  } catch (const InvalidInputError& e) {
-    ctx.fail(entry, std::string("bad covariance: ") + e.what(), has_c ? c : node);
-  }
-  return C;
-}
-
-bool validFrameName(const std::string& name) {
-  if (name.empty() || name.front() == '/') return false;
-  return std::all_of(name.begin(), name.end(), [](char ch) {
-    return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '/' || ch == '-' || ch == '.';
-  });
-}
-
-/// An OpenIGTLink device name the bridge can send: 1..20 of [A-Za-z0-9_] (the header has 20 bytes).
-bool validIgtlName(const std::string& name) {
-  if (name.empty() || name.size() > kMaxIgtlNameLength) return false;
-  return std::all_of(name.begin(), name.end(),
-                     [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
+std::string num(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
 }
 
 bool validWatchName(const std::string& name) {
@@ -176,106 +47,233 @@ bool validWatchName(const std::string& name) {
                      [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
 }
 
-TrackerMessageType parseMessageType(const Context& ctx, const YAML::Node& node, const std::string& entry) {
-  const std::string s = getString(ctx, node, "message_type", entry, false, "PoseStamped");
-  if (s == "PoseStamped" || s == "geometry_msgs/PoseStamped") return TrackerMessageType::PoseStamped;
-  if (s == "TransformStamped" || s == "geometry_msgs/TransformStamped") return TrackerMessageType::TransformStamped;
-  if (s == "PoseWithCovarianceStamped" || s == "geometry_msgs/PoseWithCovarianceStamped")
-    return TrackerMessageType::PoseWithCovarianceStamped;
-  ctx.fail(entry, "unknown message type '" + s +
-                      "' (expected PoseStamped, TransformStamped or PoseWithCovarianceStamped)",
-           node["message_type"]);
+bool validIgtlName(const std::string& name) {
+  if (name.empty() || name.size() > kMaxIgtlNameLength) return false;
+  return std::all_of(name.begin(), name.end(),
+                     [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
 }
 
-BodyErrorModelConfig parseErrorModel(const Context& ctx, const YAML::Node& node, const std::string& entry,
+TrackerMessageType parseMessageType(const YamlReader& in, const YAML::Node& node, const std::string& entry) {
+  const std::string s = in.string(node, "message_type", entry, false, "PoseStamped");
+  for (const TrackerMessageType t : {TrackerMessageType::PoseStamped, TrackerMessageType::TransformStamped,
+                                     TrackerMessageType::PoseWithCovarianceStamped, TrackerMessageType::PoseArray}) {
+    if (s == toString(t) || s == "geometry_msgs/" + toString(t)) return t;
+  }
+  in.fail(entry, "unknown message type '" + s +
+                     "' (expected PoseStamped, TransformStamped, PoseWithCovarianceStamped or PoseArray)",
+          node["message_type"]);
+}
+
+void parseMarkers(const YamlReader& in, const YAML::Node& node, const std::string& e, BodyErrorModelConfig& m) {
+  in.checkKeys(node, e, {"type", "markers", "fle_rms", "fle_sigma", "marker_covariances", "fit"});
+  m.type = BodyErrorModelType::Markers;
+  const YAML::Node mk = node["markers"];
+  if (!mk.IsDefined() || !mk.IsSequence()) in.fail(e, "type markers needs 'markers': a list of [x, y, z] (m)", node);
+  for (size_t i = 0; i < mk.size(); ++i) {
+    const auto l = in.numbers(mk[i], "'markers'[" + std::to_string(i) + "]", e, 3);
+    m.markers.emplace_back(l[0], l[1], l[2]);
+  }
+  if (m.markers.size() < 3) in.fail(e, "needs at least 3 markers, got " + std::to_string(m.markers.size()), mk);
+  const int given = int(YamlReader::has(node, "fle_rms")) + int(YamlReader::has(node, "fle_sigma")) +
+                    int(YamlReader::has(node, "marker_covariances"));
+  if (given != 1) in.fail(e, "give exactly one of 'fle_rms', 'fle_sigma' or 'marker_covariances'", node);
+  if (YamlReader::has(node, "marker_covariances")) {
+    const YAML::Node mc = node["marker_covariances"];
+    if (!mc.IsSequence() || mc.size() != m.markers.size()) {
+      in.fail(e, "'marker_covariances' must be a list of one 3x3 (9 numbers) per marker (" +
+                     std::to_string(m.markers.size()) + ")",
+              mc);
+    }
+    double trace_sum = 0.0;
+    for (size_t i = 0; i < mc.size(); ++i) {
+      const std::string what = "'marker_covariances'[" + std::to_string(i) + "]";
+      const auto l = in.numbers(mc[i], what, e, 9);
+      Mat3 C;
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 3; ++k) C(r, k) = l[3 * r + k];
+      try {
+        checkCovariance(C, what);
+      } catch (const InvalidInputError& ex) {
+        in.fail(e, std::string("bad covariance: ") + ex.what(), mc[i]);
+      }
+      m.marker_covariances.push_back(C);
+      trace_sum += C.trace();
+    }
+    m.fle_rms = std::sqrt(trace_sum / static_cast<double>(mc.size()));
+  } else {
+    const bool rms = YamlReader::has(node, "fle_rms");
+    const double v = in.number(node, rms ? "fle_rms" : "fle_sigma", e, 0.0);
+    if (!(v > 0.0)) in.fail(e, std::string(rms ? "'fle_rms'" : "'fle_sigma'") + " must be > 0 (m)", node);
+    const double sigma = rms ? v / std::sqrt(3.0) : v;
+    m.fle_rms = std::sqrt(3.0) * sigma;
+    m.marker_covariances.assign(m.markers.size(), sigma * sigma * Mat3::Identity());
+  }
+  const std::string fit = in.string(node, "fit", e, false, "svd");
+  if (fit == "svd") {
+    m.fit = BodyFitType::UnweightedSvd;
+  } else if (fit == "ml") {
+    m.fit = BodyFitType::MaximumLikelihood;
+  } else {
+    in.fail(e, "unknown fit '" + fit + "' (expected svd or ml)", node["fit"]);
+  }
+  // The layout rule of the body model itself (at least 3 markers, not collinear): one rule for both.
+  try {
+    markerBodyErrorModel(m.markers, m.marker_covariances, Mat3::Identity(), m.fit);
+  } catch (const Error& ex) {
+    in.fail(e, std::string("markers: ") + ex.what(), mk);
+  }
+}
+
+BodyErrorModelConfig parseErrorModel(const YamlReader& in, const YAML::Node& node, const std::string& entry,
                                      TrackerMessageType message_type) {
-  if (!node.IsDefined() || node.IsNull()) ctx.fail(entry, "missing required key 'error_model'");
+  if (!node.IsDefined() || node.IsNull()) in.fail(entry, "missing required key 'error_model'");
   const std::string e = entry + ": error_model";
-  if (!node.IsMap()) ctx.fail(e, "must be a map", node);
+  if (!node.IsMap()) in.fail(e, "must be a map", node);
   BodyErrorModelConfig m;
-  const std::string type = getString(ctx, node, "type", e, true);
+  const std::string type = in.string(node, "type", e, true);
   if (type == "fixed") {
-    checkKeys(ctx, node, e, {"type", "covariance", "sigmas", "bounds"});
+    in.checkKeys(node, e, {"type", "covariance", "sigmas", "bounds"});
     m.type = BodyErrorModelType::Fixed;
-    if (!node["covariance"].IsDefined() && !node["sigmas"].IsDefined())
-      ctx.fail(e, "type fixed needs 'covariance' (36 numbers) or 'sigmas' (6 numbers)", node);
-    m.covariance = getCovariance(ctx, node, e);
-    m.bounds = getBounds(ctx, node, e);
+    if (!YamlReader::has(node, "covariance") && !YamlReader::has(node, "sigmas"))
+      in.fail(e, "type fixed needs 'covariance' (36 numbers) or 'sigmas' (6 numbers)", node);
+    m.covariance = in.covariance(node, e);
+    m.bounds = in.bounds(node, e);
   } else if (type == "message") {
-    checkKeys(ctx, node, e, {"type"});
+    in.checkKeys(node, e, {"type"});
     m.type = BodyErrorModelType::Message;
     if (message_type != TrackerMessageType::PoseWithCovarianceStamped) {
-      ctx.fail(e, "type message needs message_type PoseWithCovarianceStamped (got " + toString(message_type) + ")",
-               node);
+      in.fail(e, "type message needs message_type PoseWithCovarianceStamped (got " + toString(message_type) + ")",
+              node);
     }
   } else if (type == "markers") {
-    checkKeys(ctx, node, e, {"type", "markers", "fle_rms", "fle_sigma", "marker_covariances"});
-    m.type = BodyErrorModelType::Markers;
-    const YAML::Node mk = node["markers"];
-    if (!mk.IsDefined() || !mk.IsSequence()) ctx.fail(e, "type markers needs 'markers': a list of [x, y, z] (m)", node);
-    for (size_t i = 0; i < mk.size(); ++i) {
-      const auto l = toList(ctx, mk[i], "'markers'[" + std::to_string(i) + "]", e, 3);
-      m.markers.emplace_back(l[0], l[1], l[2]);
-    }
-    if (m.markers.size() < 3) {
-      ctx.fail(e, "needs at least 3 markers, got " + std::to_string(m.markers.size()), mk);
-    }
-    Vec3 mean = Vec3::Zero();
-    for (const auto& p : m.markers) mean += p;
-    mean /= static_cast<double>(m.markers.size());
-    Eigen::MatrixXd D(m.markers.size(), 3);
-    for (size_t i = 0; i < m.markers.size(); ++i) D.row(i) = (m.markers[i] - mean).transpose();
-    const Eigen::Vector3d sv = Eigen::JacobiSVD<Eigen::MatrixXd>(D).singularValues();
-    if (!(sv(0) > 0.0) || sv(1) < 1e-4 * sv(0)) {
-      ctx.fail(e, "markers are collinear or coincident (second principal spread " + std::to_string(sv(1)) +
-                      " m vs first " + std::to_string(sv(0)) + " m)",
-               mk);
-    }
-    const int given = int(node["fle_rms"].IsDefined()) + int(node["fle_sigma"].IsDefined()) +
-                      int(node["marker_covariances"].IsDefined());
-    if (given != 1) ctx.fail(e, "give exactly one of 'fle_rms', 'fle_sigma' or 'marker_covariances'", node);
-    if (node["marker_covariances"].IsDefined()) {
-      const YAML::Node mc = node["marker_covariances"];
-      if (!mc.IsSequence() || mc.size() != m.markers.size()) {
-        ctx.fail(e, "'marker_covariances' must be a list of one 3x3 (9 numbers) per marker (" +
-                        std::to_string(m.markers.size()) + ")",
-                 mc);
-      }
-      double trace_sum = 0.0;
-      for (size_t i = 0; i < mc.size(); ++i) {
-        const std::string what = "'marker_covariances'[" + std::to_string(i) + "]";
-        const auto l = toList(ctx, mc[i], what, e, 9);
-        Mat3 C;
-        for (int r = 0; r < 3; ++r)
-          for (int k = 0; k < 3; ++k) C(r, k) = l[3 * r + k];
-        try {
-          checkCovariance(C, what);
-        } catch (const InvalidInputError& ex) {
-          ctx.fail(e, std::string("bad covariance: ") + ex.what(), mc[i]);
-        }
-        m.marker_covariances.push_back(C);
-        trace_sum += C.trace();
-      }
-      m.fle_rms = std::sqrt(trace_sum / static_cast<double>(mc.size()));
-    } else {
-      const bool rms = node["fle_rms"].IsDefined();
-      const double v = getDouble(ctx, node, rms ? "fle_rms" : "fle_sigma", e, 0.0);
-      if (!(v > 0.0)) ctx.fail(e, std::string(rms ? "'fle_rms'" : "'fle_sigma'") + " must be > 0 (m)", node);
-      const double sigma = rms ? v / std::sqrt(3.0) : v;
-      m.fle_rms = std::sqrt(3.0) * sigma;
-      m.marker_covariances.assign(m.markers.size(), sigma * sigma * Mat3::Identity());
-    }
+    parseMarkers(in, node, e, m);
   } else {
-    ctx.fail(e, "unknown type '" + type + "' (expected fixed, message or markers)", node["type"]);
+    in.fail(e, "unknown type '" + type + "' (expected fixed, message or markers)", node["type"]);
   }
   return m;
 }
 
-YAML::Node listOrEmpty(const Context& ctx, const YAML::Node& root, const std::string& key) {
-  const YAML::Node v = root[key];
-  if (!v.IsDefined() || v.IsNull()) return YAML::Node(YAML::NodeType::Sequence);
-  if (!v.IsSequence()) ctx.fail("", "'" + key + "' must be a list", v);
-  return v;
+TrackedBodyConfig parseTrackedBody(const YamlReader& in, const YAML::Node& b, size_t i) {
+  std::string entry = "tracked body #" + std::to_string(i + 1);
+  if (!b.IsMap()) in.fail(entry, "must be a map", b);
+  TrackedBodyConfig t;
+  t.frame = in.string(b, "frame", entry, true);
+  entry = "tracked body '" + t.frame + "'";
+  in.checkKeys(b, entry,
+               {"frame", "parent", "topic", "message_type", "index", "frame_id", "max_age", "unit_scale",
+                "max_distance", "fit_error_topic", "error_model"});
+  t.parent = in.string(b, "parent", entry, true);
+  t.topic = in.string(b, "topic", entry, true);
+  t.message_type = parseMessageType(in, b, entry);
+  if (t.message_type == TrackerMessageType::PoseArray) {
+    if (!YamlReader::has(b, "index")) in.fail(entry, "message_type PoseArray needs 'index' (the body's position)", b);
+    t.index = static_cast<int>(in.integer(b, "index", entry, -1, 0, 1 << 20));
+  } else if (YamlReader::has(b, "index")) {
+    in.fail(entry, "'index' is only for message_type PoseArray", b["index"]);
+  }
+  t.frame_id = in.string(b, "frame_id", entry, false, t.parent);
+  t.max_age = in.number(b, "max_age", entry, t.max_age);
+  if (!(t.max_age > 0.0)) {
+    in.fail(entry, "max_age must be > 0 s (a body that is never stale would stay valid after its tracker died), got " +
+                       b["max_age"].Scalar(),
+            b["max_age"]);
+  }
+  t.unit_scale = in.number(b, "unit_scale", entry, t.unit_scale);
+  if (!(t.unit_scale > 0.0)) in.fail(entry, "unit_scale must be > 0, got " + b["unit_scale"].Scalar(), b["unit_scale"]);
+  t.max_distance = in.number(b, "max_distance", entry, t.max_distance);
+  if (!(t.max_distance > 0.0)) {
+    in.fail(entry, "max_distance must be > 0 m, got " + b["max_distance"].Scalar(), b["max_distance"]);
+  }
+  t.fit_error_topic = in.string(b, "fit_error_topic", entry, false);
+  t.error_model = parseErrorModel(in, b["error_model"], entry, t.message_type);
+  if (!t.fit_error_topic.empty() && t.error_model.type != BodyErrorModelType::Markers) {
+    in.fail(entry, "fit_error_topic needs error_model type markers (the residual scales the marker FLE)",
+            b["fit_error_topic"]);
+  }
+  return t;
+}
+
+StaticEdge parseStaticEdge(const YamlReader& in, const YAML::Node& e, size_t i) {
+  std::string entry = "static edge #" + std::to_string(i + 1);
+  if (!e.IsMap()) in.fail(entry, "must be a map", e);
+  StaticEdge se;
+  se.parent = in.string(e, "parent", entry, true);
+  se.child = in.string(e, "child", entry, true);
+  entry = "static edge '" + se.parent + " -> " + se.child + "'";
+  in.checkKeys(e, entry,
+               {"parent", "child", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"});
+  se.translation = in.vec3(e, "translation", entry, Vec3::Zero());
+  const bool has_q = YamlReader::has(e, "quaternion");
+  if (has_q && YamlReader::has(e, "rpy")) in.fail(entry, "give either 'quaternion' or 'rpy', not both", e);
+  if (has_q) {
+    const auto q = in.numbers(e["quaternion"], "'quaternion' (x y z w)", entry, 4);
+    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
+    const double n = quat.norm();
+    if (std::abs(n - 1.0) > kQuaternionNormTolerance) {
+      in.fail(entry, "quaternion (x y z w) is not unit: norm " + num(n) + " (tolerance " +
+                         num(kQuaternionNormTolerance) + ")",
+              e["quaternion"]);
+    }
+    se.rotation = quat.normalized().toRotationMatrix();
+  } else if (YamlReader::has(e, "rpy")) {
+    const Vec3 rpy = in.vec3(e, "rpy", entry, Vec3::Zero());
+    se.rotation = matrixFromRpy(rpy(0), rpy(1), rpy(2));
+  }
+  se.covariance = in.covariance(e, entry);
+  se.bounds = in.bounds(e, entry);
+  se.placeholder = in.boolean(e, "placeholder", entry, false);
+  se.provenance.method = "config";
+  return se;
+}
+
+WatchConfig parseWatch(const YamlReader& in, const YAML::Node& w, size_t i) {
+  std::string entry = "watch #" + std::to_string(i + 1);
+  if (!w.IsMap()) in.fail(entry, "must be a map", w);
+  WatchConfig wc;
+  wc.name = in.string(w, "name", entry, true);
+  entry = "watch '" + wc.name + "'";
+  in.checkKeys(w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate", "igtl_name"});
+  wc.target = in.string(w, "target", entry, true);
+  wc.source = in.string(w, "source", entry, true);
+  wc.point = in.vec3(w, "point", entry, Vec3::Zero());
+  wc.confidence = in.number(w, "confidence", entry, wc.confidence);
+  if (!(wc.confidence > 0.0 && wc.confidence < 1.0))
+    in.fail(entry, "confidence must be in (0, 1), got " + w["confidence"].Scalar(), w["confidence"]);
+  const std::string mode = in.string(w, "mode", entry, false, "on_update");
+  if (mode == "on_update") {
+    wc.mode = WatchMode::OnUpdate;
+  } else if (mode == "rate") {
+    wc.mode = WatchMode::Rate;
+  } else {
+    in.fail(entry, "unknown mode '" + mode + "' (expected on_update or rate)", w["mode"]);
+  }
+  wc.rate = in.number(w, "rate", entry, 0.0);
+  if (wc.rate < 0.0) in.fail(entry, "rate must be >= 0 Hz, got " + w["rate"].Scalar(), w["rate"]);
+  if (wc.mode == WatchMode::Rate && !(wc.rate > 0.0)) in.fail(entry, "mode rate needs 'rate' > 0 (Hz)", w);
+  if (w["igtl_name"].IsDefined()) {
+    // Present but empty (igtl_name: "") is a mistake, not "use the default".
+    wc.igtl_name = in.string(w, "igtl_name", entry, false);
+    if (!validIgtlName(wc.igtl_name)) {
+      in.fail(entry, "invalid igtl_name '" + wc.igtl_name + "' (" + std::to_string(wc.igtl_name.size()) +
+                         " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])",
+              w["igtl_name"]);
+    }
+  }
+  return wc;
+}
+
+void parseInterpolation(const YamlReader& in, const YAML::Node& ip, InterpolationConfig& i) {
+  if (!ip.IsDefined() || ip.IsNull()) return;
+  const std::string e = "interpolation";
+  in.checkKeys(ip, e,
+               {"max_gap", "extrapolation_tolerance", "max_rotation_warning", "buffer_duration", "future_tolerance",
+                "time_jump_tolerance"});
+  i.max_gap = in.number(ip, "max_gap", e, i.max_gap);
+  i.extrapolation_tolerance = in.number(ip, "extrapolation_tolerance", e, i.extrapolation_tolerance);
+  i.max_rotation_warning = in.number(ip, "max_rotation_warning", e, i.max_rotation_warning);
+  i.buffer_duration = in.number(ip, "buffer_duration", e, i.buffer_duration);
+  i.future_tolerance = in.number(ip, "future_tolerance", e, i.future_tolerance);
+  i.time_jump_tolerance = in.number(ip, "time_jump_tolerance", e, i.time_jump_tolerance);
 }
 
 std::string dirName(const std::string& path) {
@@ -292,6 +290,7 @@ std::string toString(TrackerMessageType type) {
     case TrackerMessageType::PoseStamped: return "PoseStamped";
     case TrackerMessageType::TransformStamped: return "TransformStamped";
     case TrackerMessageType::PoseWithCovarianceStamped: return "PoseWithCovarianceStamped";
+    case TrackerMessageType::PoseArray: return "PoseArray";
   }
   return "?";
 }
@@ -317,13 +316,13 @@ const TrackedBodyConfig* SceneConfig::findTrackedBody(const std::string& frame) 
   return nullptr;
 }
 
-const StaticEdgeConfig* SceneConfig::findStaticEdge(const std::string& child) const {
+const StaticEdge* SceneConfig::findStaticEdge(const std::string& child) const {
   for (const auto& e : static_edges)
     if (e.child == child) return &e;
   return nullptr;
 }
 
-StaticEdgeConfig* SceneConfig::findStaticEdge(const std::string& child) {
+StaticEdge* SceneConfig::findStaticEdge(const std::string& child) {
   for (auto& e : static_edges)
     if (e.child == child) return &e;
   return nullptr;
@@ -354,10 +353,9 @@ struct DeclaredFrame {
   std::string entry;
 };
 
-/// Structure checks shared by parsing and validateSceneConfig; `declared` are the `frames:` entries.
-void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) {
-  const Context ctx{s.source_name};
-  // Every edge: child -> (parent, description). One parent per child.
+/// The frame forest: one parent per child, known parents, no loops; rebuilds s.frames in tree order and returns
+/// the set of known frames.
+std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>& declared, const YamlReader& in) {
   struct Edge {
     std::string parent;
     std::string entry;
@@ -369,22 +367,26 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
   auto addKnown = [&](const std::string& f) {
     if (known.insert(f).second) order.push_back(f);
   };
+  auto checkName = [&](const std::string& entry, const std::string& name, const char* what) {
+    const std::string problem = frameNameProblem(name);
+    if (!problem.empty()) in.fail(entry, std::string("invalid ") + what + " name '" + name + "': " + problem);
+  };
   std::map<std::string, std::string> declared_entry;
   for (const auto& d : declared) {
-    if (!validFrameName(d.name)) ctx.fail(d.entry, "invalid frame name '" + d.name + "' (no leading '/', no spaces)");
-    if (declared_entry.count(d.name)) ctx.fail(d.entry, "duplicate frame '" + d.name + "'");
+    checkName(d.entry, d.name, "frame");
+    if (declared_entry.count(d.name)) in.fail(d.entry, "duplicate frame '" + d.name + "'");
     declared_entry[d.name] = d.entry;
     addKnown(d.name);
   }
   auto addEdge = [&](const std::string& parent, const std::string& child, const std::string& entry,
                      FrameConfig::Kind kind) {
-    if (!validFrameName(child)) ctx.fail(entry, "invalid frame name '" + child + "' (no leading '/', no spaces)");
-    if (!validFrameName(parent)) ctx.fail(entry, "invalid parent frame name '" + parent + "'");
-    if (parent == child) ctx.fail(entry, "frame '" + child + "' cannot be its own parent (loop)");
+    checkName(entry, child, "frame");
+    checkName(entry, parent, "parent frame");
+    if (parent == child) in.fail(entry, "frame '" + child + "' cannot be its own parent (loop)");
     auto it = edge_of.find(child);
     if (it != edge_of.end()) {
-      ctx.fail(entry, "frame '" + child + "' already has parent '" + it->second.parent + "' (" + it->second.entry +
-                          "); a second parent '" + parent + "' is refused (duplicate frame)");
+      in.fail(entry, "frame '" + child + "' already has parent '" + it->second.parent + "' (" + it->second.entry +
+                         "); a second parent '" + parent + "' is refused (duplicate frame)");
     }
     edge_of[child] = Edge{parent, entry, kind};
     addKnown(child);
@@ -395,20 +397,17 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
 
   for (const auto& [child, edge] : edge_of) {
     if (!known.count(edge.parent)) {
-      std::vector<std::string> names(order.begin(), order.end());
-      ctx.fail(edge.entry, "unknown parent '" + edge.parent + "' (known frames: " + joined(names) + ")");
+      in.fail(edge.entry, "unknown parent '" + edge.parent + "' (known frames: " + joined(order) + ")");
     }
   }
   for (const auto& d : declared) {
     auto it = edge_of.find(d.name);
     if (!d.parent.empty()) {
       if (it == edge_of.end()) {
-        ctx.fail(d.entry, "parent '" + d.parent + "' declared but no tracked body or static edge defines T_" +
-                              d.parent + "_" + d.name);
+        in.fail(d.entry, "parent '" + d.parent + "' declared but no tracked body or static edge defines T_" +
+                             d.parent + "_" + d.name);
       }
-      if (it->second.parent != d.parent) {
-        ctx.fail(d.entry, "parent '" + d.parent + "' disagrees with " + it->second.entry);
-      }
+      if (it->second.parent != d.parent) in.fail(d.entry, "parent '" + d.parent + "' disagrees with " + it->second.entry);
     }
   }
   // Loops: walk up from every frame.
@@ -421,7 +420,7 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
         chain.push_back(cur);
         std::string text;
         for (size_t i = 0; i < chain.size(); ++i) text += (i ? " -> " : "") + chain[i];
-        ctx.fail(edge_of[f].entry, "closes a loop (" + text + ")");
+        in.fail(edge_of[f].entry, "closes a loop (" + text + ")");
       }
       chain.push_back(cur);
     }
@@ -447,44 +446,55 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
     const auto& ch = children[f];
     for (auto it = ch.rbegin(); it != ch.rend(); ++it) stack.push_back(*it);
   }
+  return known;
+}
 
-  // Watches.
+void checkWatches(const SceneConfig& s, const std::set<std::string>& known, const YamlReader& in) {
   std::set<std::string> watch_names;
   for (const auto& w : s.watches) {
     const std::string entry = "watch '" + w.name + "'";
-    if (!validWatchName(w.name)) ctx.fail(entry, "invalid watch name (expected [A-Za-z][A-Za-z0-9_]*)");
-    if (!watch_names.insert(w.name).second) ctx.fail(entry, "duplicate watch name");
-    if (!known.count(w.target)) ctx.fail(entry, "unknown target frame '" + w.target + "'");
-    if (!known.count(w.source)) ctx.fail(entry, "unknown source frame '" + w.source + "'");
-    if (!(w.confidence > 0.0 && w.confidence < 1.0))
-      ctx.fail(entry, "confidence must be in (0, 1), got " + std::to_string(w.confidence));
-    if (!w.point.allFinite()) ctx.fail(entry, "point must be finite");
-    if (!std::isfinite(w.rate) || w.rate < 0.0) ctx.fail(entry, "rate must be >= 0 Hz, got " + std::to_string(w.rate));
-    if (w.mode == WatchMode::Rate && !(w.rate > 0.0)) ctx.fail(entry, "mode rate needs 'rate' > 0 (Hz)");
+    if (!validWatchName(w.name)) in.fail(entry, "invalid watch name (expected [A-Za-z][A-Za-z0-9_]*)");
+    if (!watch_names.insert(w.name).second) in.fail(entry, "duplicate watch name");
+    if (!known.count(w.target)) in.fail(entry, "unknown target frame '" + w.target + "'");
+    if (!known.count(w.source)) in.fail(entry, "unknown source frame '" + w.source + "'");
+    if (!(w.confidence > 0.0 && w.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + num(w.confidence));
+    if (!w.point.allFinite()) in.fail(entry, "point must be finite");
+    if (!std::isfinite(w.rate) || w.rate < 0.0) in.fail(entry, "rate must be >= 0 Hz, got " + num(w.rate));
+    if (w.mode == WatchMode::Rate && !(w.rate > 0.0)) in.fail(entry, "mode rate needs 'rate' > 0 (Hz)");
     if (!w.igtl_name.empty() && !validIgtlName(w.igtl_name)) {
-      ctx.fail(entry, "invalid igtl_name '" + w.igtl_name + "' (" + std::to_string(w.igtl_name.size()) +
-                          " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])");
+      in.fail(entry, "invalid igtl_name '" + w.igtl_name + "' (" + std::to_string(w.igtl_name.size()) +
+                         " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])");
     }
   }
-  // Edge values (re-checked here so that a scene modified in code is checked too).
+}
+
+/// Edge values (re-checked here so that a scene modified in code is checked too).
+void checkValues(const SceneConfig& s, const YamlReader& in) {
   for (const auto& b : s.tracked_bodies) {
     const std::string entry = "tracked body '" + b.frame + "'";
-    if (b.topic.empty()) ctx.fail(entry, "missing required key 'topic'");
-    if (!std::isfinite(b.max_age) || b.max_age < 0.0)
-      ctx.fail(entry, "max_age must be >= 0 s, got " + std::to_string(b.max_age));
+    if (b.topic.empty()) in.fail(entry, "missing required key 'topic'");
+    if (!std::isfinite(b.max_age) || !(b.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s, got " + num(b.max_age));
     if (!std::isfinite(b.unit_scale) || !(b.unit_scale > 0.0))
-      ctx.fail(entry, "unit_scale must be > 0, got " + std::to_string(b.unit_scale));
+      in.fail(entry, "unit_scale must be > 0, got " + num(b.unit_scale));
+    if (!std::isfinite(b.max_distance) || !(b.max_distance > 0.0))
+      in.fail(entry, "max_distance must be > 0 m, got " + num(b.max_distance));
+    if (b.message_type == TrackerMessageType::PoseArray && b.index < 0)
+      in.fail(entry, "message_type PoseArray needs 'index' >= 0");
     try {
       checkCovariance(b.error_model.covariance, "error_model covariance");
     } catch (const InvalidInputError& e) {
-      ctx.fail(entry, std::string("bad covariance: ") + e.what());
+      in.fail(entry, std::string("bad covariance: ") + e.what());
+    }
+    if (b.error_model.type == BodyErrorModelType::Fixed && b.error_model.covariance.isZero(0.0)) {
+      in.fail(entry, "error_model fixed has a zero covariance: a tracked pose is never exact (its bound would be 0); "
+                     "give sigmas > 0 or use type markers");
     }
     if (b.error_model.type == BodyErrorModelType::Message &&
         b.message_type != TrackerMessageType::PoseWithCovarianceStamped)
-      ctx.fail(entry, "error_model type message needs message_type PoseWithCovarianceStamped");
+      in.fail(entry, "error_model type message needs message_type PoseWithCovarianceStamped");
     if (b.error_model.type == BodyErrorModelType::Markers &&
         (b.error_model.markers.size() < 3 || b.error_model.marker_covariances.size() != b.error_model.markers.size()))
-      ctx.fail(entry, "error_model markers needs >= 3 markers, each with a covariance");
+      in.fail(entry, "error_model markers needs >= 3 markers, each with a covariance");
   }
   for (const auto& e : s.static_edges) {
     const std::string entry = "static edge '" + e.parent + " -> " + e.child + "'";
@@ -497,19 +507,30 @@ void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) 
         if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
       }
     } catch (const InvalidInputError& ex) {
-      ctx.fail(entry, ex.what());
+      in.fail(entry, ex.what());
     }
   }
-  if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0))
-    ctx.fail("bound_sigmas", "must be > 0, got " + std::to_string(s.bound_sigmas));
+  if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + num(s.bound_sigmas));
   const auto& ip = s.interpolation;
-  if (!(ip.max_gap > 0.0) || !std::isfinite(ip.max_gap)) ctx.fail("interpolation", "max_gap must be > 0 s");
-  if (!(ip.extrapolation_tolerance >= 0.0) || !std::isfinite(ip.extrapolation_tolerance))
-    ctx.fail("interpolation", "extrapolation_tolerance must be >= 0 s");
-  if (!(ip.max_rotation_warning > 0.0) || !std::isfinite(ip.max_rotation_warning))
-    ctx.fail("interpolation", "max_rotation_warning must be > 0 rad");
-  if (!(ip.buffer_duration > 0.0) || !std::isfinite(ip.buffer_duration))
-    ctx.fail("interpolation", "buffer_duration must be > 0 s");
+  auto positive = [&](double v, const char* what, bool allow_zero) {
+    if (!std::isfinite(v) || v < 0.0 || (!allow_zero && v == 0.0)) {
+      in.fail("interpolation", std::string(what) + (allow_zero ? " must be >= 0" : " must be > 0") + ", got " + num(v));
+    }
+  };
+  positive(ip.max_gap, "max_gap (s)", false);
+  positive(ip.extrapolation_tolerance, "extrapolation_tolerance (s)", true);
+  positive(ip.max_rotation_warning, "max_rotation_warning (rad)", false);
+  positive(ip.buffer_duration, "buffer_duration (s)", false);
+  positive(ip.future_tolerance, "future_tolerance (s)", true);
+  positive(ip.time_jump_tolerance, "time_jump_tolerance (s)", true);
+}
+
+/// Structure and value checks shared by parsing and validateSceneConfig; `declared` are the `frames:` entries.
+void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) {
+  const YamlReader in(s.source_name);
+  const std::set<std::string> known = checkTree(s, declared, in);
+  checkWatches(s, known, in);
+  checkValues(s, in);
 }
 
 }  // namespace
@@ -527,16 +548,16 @@ void validateSceneConfig(SceneConfig& scene) {
 }
 
 SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name, const std::string& base_dir) {
-  const Context ctx{source_name};
+  const YamlReader in(source_name);
   SceneConfig s;
   s.source_name = source_name;
-  if (!root.IsDefined() || root.IsNull()) ctx.fail("", "empty scene");
-  checkKeys(ctx, root, "top level",
-            {"frames", "tracked_bodies", "static_edges", "watches", "calibration_file", "bound_sigmas",
-             "interpolation"});
+  if (!root.IsDefined() || root.IsNull()) in.fail("", "empty scene");
+  in.checkKeys(root, "top level",
+               {"frames", "tracked_bodies", "static_edges", "watches", "calibration_file", "locked", "bound_sigmas",
+                "interpolation"});
 
   std::vector<DeclaredFrame> declared;
-  const YAML::Node frames = listOrEmpty(ctx, root, "frames");
+  const YAML::Node frames = in.list(root, "frames");
   for (size_t i = 0; i < frames.size(); ++i) {
     const YAML::Node f = frames[i];
     std::string entry = "frame #" + std::to_string(i + 1);
@@ -544,133 +565,30 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
       declared.push_back({f.Scalar(), "", "frame '" + f.Scalar() + "'" + lineSuffix(f)});
       continue;
     }
-    checkKeys(ctx, f, entry, {"name", "parent"});
-    const std::string name = getString(ctx, f, "name", entry, true);
+    in.checkKeys(f, entry, {"name", "parent"});
+    const std::string name = in.string(f, "name", entry, true);
     entry = "frame '" + name + "'";
-    declared.push_back({name, getString(ctx, f, "parent", entry, false), entry + lineSuffix(f)});
+    declared.push_back({name, in.string(f, "parent", entry, false), entry + lineSuffix(f)});
   }
+  const YAML::Node bodies = in.list(root, "tracked_bodies");
+  for (size_t i = 0; i < bodies.size(); ++i) s.tracked_bodies.push_back(parseTrackedBody(in, bodies[i], i));
+  const YAML::Node edges = in.list(root, "static_edges");
+  for (size_t i = 0; i < edges.size(); ++i) s.static_edges.push_back(parseStaticEdge(in, edges[i], i));
+  const YAML::Node watches = in.list(root, "watches");
+  for (size_t i = 0; i < watches.size(); ++i) s.watches.push_back(parseWatch(in, watches[i], i));
 
-  const YAML::Node bodies = listOrEmpty(ctx, root, "tracked_bodies");
-  for (size_t i = 0; i < bodies.size(); ++i) {
-    const YAML::Node b = bodies[i];
-    std::string entry = "tracked body #" + std::to_string(i + 1);
-    if (!b.IsMap()) ctx.fail(entry, "must be a map", b);
-    TrackedBodyConfig t;
-    t.frame = getString(ctx, b, "frame", entry, true);
-    entry = "tracked body '" + t.frame + "'";
-    checkKeys(ctx, b, entry,
-              {"frame", "parent", "topic", "message_type", "frame_id", "max_age", "unit_scale", "error_model"});
-    t.parent = getString(ctx, b, "parent", entry, true);
-    t.topic = getString(ctx, b, "topic", entry, true);
-    t.message_type = parseMessageType(ctx, b, entry);
-    t.frame_id = getString(ctx, b, "frame_id", entry, false, t.parent);
-    t.max_age = getDouble(ctx, b, "max_age", entry, t.max_age);
-    if (t.max_age < 0.0) ctx.fail(entry, "max_age must be >= 0 s, got " + b["max_age"].Scalar(), b["max_age"]);
-    t.unit_scale = getDouble(ctx, b, "unit_scale", entry, t.unit_scale);
-    if (!(t.unit_scale > 0.0)) ctx.fail(entry, "unit_scale must be > 0, got " + b["unit_scale"].Scalar(), b["unit_scale"]);
-    t.error_model = parseErrorModel(ctx, b["error_model"], entry, t.message_type);
-    s.tracked_bodies.push_back(std::move(t));
-  }
-
-  const YAML::Node edges = listOrEmpty(ctx, root, "static_edges");
-  for (size_t i = 0; i < edges.size(); ++i) {
-    const YAML::Node e = edges[i];
-    std::string entry = "static edge #" + std::to_string(i + 1);
-    if (!e.IsMap()) ctx.fail(entry, "must be a map", e);
-    StaticEdgeConfig se;
-    se.parent = getString(ctx, e, "parent", entry, true);
-    se.child = getString(ctx, e, "child", entry, true);
-    entry = "static edge '" + se.parent + " -> " + se.child + "'";
-    checkKeys(ctx, e, entry,
-              {"parent", "child", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"});
-    se.translation = getVec3(ctx, e, "translation", entry, Vec3::Zero());
-    const bool has_q = e["quaternion"].IsDefined() && !e["quaternion"].IsNull();
-    const bool has_rpy = e["rpy"].IsDefined() && !e["rpy"].IsNull();
-    if (has_q && has_rpy) ctx.fail(entry, "give either 'quaternion' or 'rpy', not both", e);
-    if (has_q) {
-      const auto q = toList(ctx, e["quaternion"], "'quaternion' (x y z w)", entry, 4);
-      const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
-      const double n = quat.norm();
-      if (std::abs(n - 1.0) > kQuaternionNormTolerance) {
-        std::ostringstream m;
-        m << "quaternion (x y z w) is not unit: norm " << n << " (tolerance " << kQuaternionNormTolerance << ")";
-        ctx.fail(entry, m.str(), e["quaternion"]);
-      }
-      se.rotation = quat.normalized().toRotationMatrix();
-    } else if (has_rpy) {
-      const Vec3 rpy = getVec3(ctx, e, "rpy", entry, Vec3::Zero());
-      se.rotation = matrixFromRpy(rpy(0), rpy(1), rpy(2));
-    }
-    se.covariance = getCovariance(ctx, e, entry);
-    se.bounds = getBounds(ctx, e, entry);
-    se.placeholder = getBool(ctx, e, "placeholder", entry, false);
-    s.static_edges.push_back(std::move(se));
-  }
-
-  const YAML::Node watches = listOrEmpty(ctx, root, "watches");
-  for (size_t i = 0; i < watches.size(); ++i) {
-    const YAML::Node w = watches[i];
-    std::string entry = "watch #" + std::to_string(i + 1);
-    if (!w.IsMap()) ctx.fail(entry, "must be a map", w);
-    WatchConfig wc;
-    wc.name = getString(ctx, w, "name", entry, true);
-    entry = "watch '" + wc.name + "'";
-    checkKeys(ctx, w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate", "igtl_name"});
-    wc.target = getString(ctx, w, "target", entry, true);
-    wc.source = getString(ctx, w, "source", entry, true);
-    wc.point = getVec3(ctx, w, "point", entry, Vec3::Zero());
-    wc.confidence = getDouble(ctx, w, "confidence", entry, wc.confidence);
-    if (!(wc.confidence > 0.0 && wc.confidence < 1.0))
-      ctx.fail(entry, "confidence must be in (0, 1), got " + w["confidence"].Scalar(), w["confidence"]);
-    const std::string mode = getString(ctx, w, "mode", entry, false, "on_update");
-    if (mode == "on_update") {
-      wc.mode = WatchMode::OnUpdate;
-    } else if (mode == "rate") {
-      wc.mode = WatchMode::Rate;
-    } else {
-      ctx.fail(entry, "unknown mode '" + mode + "' (expected on_update or rate)", w["mode"]);
-    }
-    wc.rate = getDouble(ctx, w, "rate", entry, 0.0);
-    if (wc.rate < 0.0) ctx.fail(entry, "rate must be >= 0 Hz, got " + w["rate"].Scalar(), w["rate"]);
-    if (wc.mode == WatchMode::Rate && !(wc.rate > 0.0)) ctx.fail(entry, "mode rate needs 'rate' > 0 (Hz)", w);
-    if (w["igtl_name"].IsDefined()) {
-      // Present but empty (igtl_name: "") is a mistake, not "use the default".
-      wc.igtl_name = getString(ctx, w, "igtl_name", entry, false);
-      if (!validIgtlName(wc.igtl_name)) {
-        ctx.fail(entry, "invalid igtl_name '" + wc.igtl_name + "' (" + std::to_string(wc.igtl_name.size()) +
-                            " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])",
-                 w["igtl_name"]);
-      }
-    }
-    s.watches.push_back(std::move(wc));
-  }
-
-  s.calibration_file = resolveConfigPath(getString(ctx, root, "calibration_file", "top level", false), base_dir);
-  s.bound_sigmas = getDouble(ctx, root, "bound_sigmas", "top level", kDefaultBoundSigmas);
-  if (!(s.bound_sigmas > 0.0)) ctx.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
-  const YAML::Node ip = root["interpolation"];
-  if (ip.IsDefined() && !ip.IsNull()) {
-    checkKeys(ctx, ip, "interpolation", {"max_gap", "extrapolation_tolerance", "max_rotation_warning", "buffer_duration"});
-    auto& i = s.interpolation;
-    i.max_gap = getDouble(ctx, ip, "max_gap", "interpolation", i.max_gap);
-    i.extrapolation_tolerance = getDouble(ctx, ip, "extrapolation_tolerance", "interpolation", i.extrapolation_tolerance);
-    i.max_rotation_warning = getDouble(ctx, ip, "max_rotation_warning", "interpolation", i.max_rotation_warning);
-    i.buffer_duration = getDouble(ctx, ip, "buffer_duration", "interpolation", i.buffer_duration);
-  }
+  s.calibration_file = resolveConfigPath(in.string(root, "calibration_file", "top level", false), base_dir);
+  s.locked = in.boolean(root, "locked", "top level", false);
+  s.bound_sigmas = in.number(root, "bound_sigmas", "top level", kDefaultBoundSigmas);
+  if (!(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
+  parseInterpolation(in, root["interpolation"], s.interpolation);
   checkStructure(s, declared);
   return s;
 }
 
 SceneConfig parseSceneConfig(const std::string& yaml_text, const std::string& source_name,
                              const std::string& base_dir) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError(source_name + ": YAML syntax error at line " + std::to_string(e.mark.line + 1) + ", column " +
-                      std::to_string(e.mark.column + 1) + ": " + e.msg);
-  }
-  return parseSceneConfig(root, source_name, base_dir);
+  return parseSceneConfig(YamlReader(source_name).load(yaml_text), source_name, base_dir);
 }
 
 SceneConfig loadSceneConfigFile(const std::string& path) {
@@ -691,11 +609,15 @@ std::string describeScene(const SceneConfig& s) {
       o << " (root)";
     } else if (f.kind == FrameConfig::Kind::Tracked) {
       const auto* b = s.findTrackedBody(f.name);
-      o << " <- " << f.parent << " tracked: topic " << b->topic << " (" << toString(b->message_type)
-        << "), error model " << toString(b->error_model.type);
+      o << " <- " << f.parent << " tracked: topic " << b->topic << " (" << toString(b->message_type);
+      if (b->message_type == TrackerMessageType::PoseArray) o << " index " << b->index;
+      o << "), error model " << toString(b->error_model.type);
       if (b->error_model.type == BodyErrorModelType::Markers)
-        o << " (" << b->error_model.markers.size() << " markers, FLE " << b->error_model.fle_rms * 1e3 << " mm RMS)";
-      o << ", max_age " << b->max_age << " s, unit_scale " << b->unit_scale;
+        o << " (" << b->error_model.markers.size() << " markers, FLE " << b->error_model.fle_rms * 1e3 << " mm RMS, "
+          << toString(b->error_model.fit) << " fit)";
+      o << ", max_age " << b->max_age << " s, unit_scale " << b->unit_scale << ", max_distance " << b->max_distance
+        << " m";
+      if (!b->fit_error_topic.empty()) o << ", fit error " << b->fit_error_topic;
     } else {
       const auto* e = s.findStaticEdge(f.name);
       o << " <- " << f.parent << " static: t = [" << e->translation.transpose() << "] m, sigma_t = ["
@@ -711,7 +633,7 @@ std::string describeScene(const SceneConfig& s) {
       << (w.igtl_name.empty() ? "" : ", igtl_name " + w.igtl_name) << "\n";
   }
   o << "  calibration_file: " << (s.calibration_file.empty() ? "(none)" : s.calibration_file)
-    << ", bound_sigmas " << s.bound_sigmas;
+    << (s.locked ? " (locked)" : "") << ", bound_sigmas " << s.bound_sigmas;
   return o.str();
 }
 

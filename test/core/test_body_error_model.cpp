@@ -14,7 +14,6 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/registration.h"
 #include "surgnav/core/rotation.h"
-#include "surgnav/core/sim_scenario.h"
 
 using namespace surgnav;
 
@@ -205,38 +204,6 @@ TEST(BodyErrorModel, DefaultPointerAnisotropicFleBothFitsMonteCarlo) {
     EXPECT_GT(whitenedError(sims[0], models[1]), 0.15) << pose.name;
     EXPECT_GT(rms_sim[0] / rms_model[1], 1.1) << pose.name;  // the ML figure under-reports the SVD fit
   }
-}
-
-TEST(BodyErrorModel, SimulatorFitMatchesTheDefaultModel) {
-  // The simulated tracker (sim::MarkerPoseSimulator, unweighted SVD) with the anisotropic pointer FLE: its pose
-  // error is the default (SVD sandwich) model's, not the ML one's.
-  const std::vector<Vec3> b = {Vec3(0, 0, 0), Vec3(0, 0, 0.05), Vec3(0, 0.025, 0.1), Vec3(0, -0.025, 0.135)};
-  const Vec3 sd(0.1e-3, 0.1e-3, 0.3e-3), tip(0, 0, -0.16);
-  const std::vector<Mat3> C(b.size(), Mat3(sd.cwiseAbs2().asDiagonal()));
-  const sim::MarkerPoseSimulator simulator(b, C);
-  const sim::SimPose T{rodrigues(Vec3::UnitY(), 71.0 * M_PI / 180) * rodrigues(Vec3::UnitZ(), 19.0 * M_PI / 180),
-                       Vec3(0.05, -0.02, -1.1)};
-  std::mt19937 rng(24);
-  const int K = 20000;
-  Mat6 S = Mat6::Zero();
-  double ss = 0;
-  for (int k = 0; k < K; ++k) {
-    const sim::SimPose Te = simulator.measure(T, rng);
-    Vec6 eta;
-    eta << logSO3(Te.R.transpose() * T.R), Te.R.transpose() * (T.t - Te.t);
-    S += eta * eta.transpose();
-    ss += (Te * tip - T * tip).squaredNorm();
-  }
-  S /= K;
-  const BodyErrorModel svd = markerBodyErrorModel(b, C, T.R);
-  const BodyErrorModel ml = markerBodyErrorModel(b, C, T.R, BodyFitType::MaximumLikelihood);
-  const double rms_sim = std::sqrt(ss / K), rms_svd = tipRms(T.R, T.t, svd, tip), rms_ml = tipRms(T.R, T.t, ml, tip);
-  std::printf("[ MC BODY] simulator: tip RMS simulated %.4f mm, default model %.4f mm, ML model %.4f mm; whitened "
-              "|dC| default %.4f, ML %.4f\n", rms_sim * 1e3, rms_svd * 1e3, rms_ml * 1e3,
-              whitenedError(S, svd.covariance), whitenedError(S, ml.covariance));
-  EXPECT_NEAR(rms_svd / rms_sim, 1.0, 0.03);
-  EXPECT_LT(whitenedError(S, svd.covariance), 0.04);
-  EXPECT_GT(whitenedError(S, ml.covariance), 0.15);
 }
 
 TEST(BodyErrorModel, IsotropicFleBothFitsAgree) {

@@ -73,8 +73,8 @@ Mat6 someCovariance(double scale) {
   return A * A.transpose() + 1e-9 * Mat6::Identity();
 }
 
-CalibrationEntry entry(const std::string& parent, const std::string& child, double seed) {
-  CalibrationEntry e;
+StaticEdge entry(const std::string& parent, const std::string& child, double seed) {
+  StaticEdge e;
   e.parent = parent;
   e.child = child;
   e.rotation = expSO3(Vec3(0.3 * seed, -0.2, 1.1 + seed));
@@ -91,7 +91,7 @@ CalibrationEntry entry(const std::string& parent, const std::string& child, doub
 CalibrationData sampleData(double seed = 1.0) {
   CalibrationData d;
   d.entries.push_back(entry("pointer", "pointer_tip", seed));
-  CalibrationEntry ct = entry("patient_ref", "ct", seed + 0.5);
+  StaticEdge ct = entry("patient_ref", "ct", seed + 0.5);
   ct.provenance.method = "paired_point";
   ct.bounds = Vec6(0.001, 0.002, 0.003, 0.01, 0.02, 0.03);
   d.entries.push_back(ct);
@@ -171,8 +171,14 @@ TEST(CalibrationFile, EmptyDataRoundTrips) {
 TEST(CalibrationFile, AtomicSaveLeavesNoTempFiles) {
   TempDir dir;
   const std::string path = dir.path() + "/calibration.yaml";
-  for (int i = 0; i < 5; ++i) saveCalibrationFile(path, sampleData(1.0 + i));
-  EXPECT_EQ(dir.files(), (std::vector<std::string>{"calibration.yaml", "calibration.yaml.bak"}));
+  // Seven saves: the file and the last five good previous files (kCalibrationBackups), no temp files.
+  for (int i = 0; i < 7; ++i) saveCalibrationFile(path, sampleData(1.0 + i));
+  EXPECT_EQ(dir.files(), (std::vector<std::string>{"calibration.yaml", "calibration.yaml.bak", "calibration.yaml.bak.2",
+                                                   "calibration.yaml.bak.3", "calibration.yaml.bak.4",
+                                                   "calibration.yaml.bak.5"}));
+  // Newest first: .bak holds the sixth save, .bak.5 the second.
+  expectEntriesEqual(sampleData(6.0), loadCalibrationFile(calibrationBackupPath(path, 1)), 1e-12);
+  expectEntriesEqual(sampleData(2.0), loadCalibrationFile(calibrationBackupPath(path, 5)), 1e-12);
 }
 
 TEST(CalibrationFile, CreatesMissingDirectories) {
@@ -318,7 +324,7 @@ TEST(CalibrationFile, InvalidEntriesAreRefusedNamingTheEntry) {
   // NaN.
   expectRefused(edited(text, "translation: [", "translation: [.nan, "), {"entry #1", "translation"});
   // Missing key, unknown key, duplicate child, wrong format/version.
-  expectRefused(edited(text, "    child: \"pointer_tip\"\n", ""), {"entry #1", "missing key 'child'"});
+  expectRefused(edited(text, "    child: \"pointer_tip\"\n", ""), {"entry #1", "missing required key 'child'"});
   expectRefused(edited(text, "    child: \"pointer_tip\"\n", "    child: \"pointer_tip\"\n    valid: true\n"),
                 {"entry #1", "unknown key 'valid'"});
   expectRefused(edited(text, "child: \"ct\"", "child: \"pointer_tip\""), {"entry #2", "duplicate child"});
@@ -347,7 +353,7 @@ TEST(CalibrationFile, RefusesToSaveInvalidData) {
 
 TEST(CalibrationFile, UpsertAndRemove) {
   CalibrationData d = sampleData();
-  CalibrationEntry e = entry("pointer", "pointer_tip", 7.0);
+  StaticEdge e = entry("pointer", "pointer_tip", 7.0);
   d.upsert(e);
   ASSERT_EQ(d.entries.size(), 2u);
   EXPECT_DOUBLE_EQ(d.find("pointer_tip")->provenance.residual, e.provenance.residual);
@@ -356,50 +362,6 @@ TEST(CalibrationFile, UpsertAndRemove) {
   EXPECT_TRUE(d.remove("ct"));
   EXPECT_FALSE(d.remove("ct"));
   EXPECT_EQ(d.find("ct"), nullptr);
-}
-
-TEST(CalibrationFile, ApplyToTheDefaultScene) {
-  SceneConfig scene = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/default_scene.yaml");
-  ASSERT_TRUE(scene.findStaticEdge("ct")->placeholder);
-  CalibrationData d = sampleData();
-  d.upsert(entry("ct", "planned_target", 3.0));  // a new static frame under ct
-  const auto log = applyCalibration(scene, d);
-  EXPECT_EQ(log.size(), 3u);
-  const StaticEdgeConfig* ct = scene.findStaticEdge("ct");
-  ASSERT_NE(ct, nullptr);
-  EXPECT_FALSE(ct->placeholder);
-  EXPECT_LE((ct->translation - d.find("ct")->translation).cwiseAbs().maxCoeff(), 0.0);
-  ASSERT_NE(scene.findFrame("planned_target"), nullptr);
-  EXPECT_EQ(scene.findFrame("planned_target")->parent, "ct");
-
-  // A stored edge for a tracked frame, or one that does not fit the tree, is refused; the scene is unchanged.
-  const SceneConfig before = scene;
-  CalibrationData bad;
-  bad.entries.push_back(entry("tracker", "pointer", 1.0));
-  try {
-    applyCalibration(scene, bad);
-    FAIL();
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("'pointer' is a tracked body"), std::string::npos) << e.what();
-  }
-  bad.entries = {entry("unknown_frame", "ct", 1.0)};
-  try {
-    applyCalibration(scene, bad);
-    FAIL();
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("unknown parent 'unknown_frame'"), std::string::npos) << e.what();
-  }
-  EXPECT_EQ(scene.findStaticEdge("ct")->parent, "patient_ref");
-  EXPECT_EQ(scene.frames.size(), before.frames.size());
-}
-
-TEST(CalibrationFile, StaticEdgeConversionRoundTrip) {
-  const CalibrationEntry e = sampleData().entries[1];
-  const CalibrationEntry back = toCalibrationEntry(toStaticEdge(e), e.provenance);
-  CalibrationData a, b;
-  a.entries = {e};
-  b.entries = {back};
-  expectEntriesEqual(a, b, 0.0);
 }
 
 TEST(CalibrationFile, LeftoverTempFileOfACrashedSaveIsHarmless) {

@@ -48,7 +48,7 @@ void expectTransformNear(const UncertainTransform& T, const Eigen::Isometry3d& e
 
 double relFrobenius(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B) { return (A - B).norm() / B.norm(); }
 
-std::vector<std::string> names(const FrameGraph& g, const LookupResult& r) { return g.pathNames(r); }
+std::vector<std::string> names(const FrameGraph&, const LookupResult& r) { return r.path_names; }
 
 // ---------------------------------------------------------------------------------------------------------
 // Course notes: tool in patient coordinates F_GH = F_BG^-1 F_BE F_EH (B tracker, G patient reference,
@@ -340,7 +340,7 @@ TEST_F(FrameGraphStatus, StaleLatestAgainstGraphClock) {
     if (f.name == "pointer") {
       EXPECT_EQ(f.kind, EdgeKind::Tracked);
       EXPECT_EQ(f.parent, "tracker");
-      EXPECT_TRUE(f.valid);
+      EXPECT_TRUE(f.valid());
     }
   }
 }
@@ -356,7 +356,7 @@ TEST_F(FrameGraphStatus, StaleOneBodyOnly) {
   for (const FrameInfo& f : g.listFrames()) {
     if (f.name == "pointer") {
       seen = true;
-      EXPECT_FALSE(f.valid);
+      EXPECT_FALSE(f.valid());
       EXPECT_NEAR(f.age, 0.5, 1e-9);
     }
   }
@@ -423,10 +423,11 @@ TEST_F(FrameGraphStatus, NanPoseMarksMissingAndThrows) {
   EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Missing);
 }
 
-TEST_F(FrameGraphStatus, NoSamplesIsMissing) {
+TEST_F(FrameGraphStatus, NoSamplesIsNoData) {
+  // NO_DATA (was MISSING "no sample yet"): one status vocabulary with the messages' STATUS_NO_DATA.
   g.setTracked("tracker", "us_probe");
   const LookupResult r = g.tryLookup("ct", "us_probe");
-  ASSERT_EQ(r.status, LookupStatus::Missing);
+  ASSERT_EQ(r.status, LookupStatus::NoData);
   EXPECT_NE(r.message.find("no sample"), std::string::npos);
 }
 
@@ -486,17 +487,17 @@ TEST(FrameGraph, TreeStructureRules) {
 
   // Replacement (a re-registration) and removal.
   g.replaceStatic("a", "b", Mat3::Identity(), Vec3(1, 2, 3), Mat6::Identity() * 1e-6, std::nullopt,
-                  StaticProvenance{5.0, "paired_point", 6, 1e-3});
+                  Provenance{"2024-05-01T12:00:00Z", "paired_point", 6, 1e-3, ""});
   const auto edges = g.staticEdges();
   bool found = false;
-  for (const StaticEdgeInfo& e : edges) {
+  for (const StaticEdge& e : edges) {
     if (e.child == "b") {
       found = true;
       EXPECT_EQ(e.parent, "a");
       EXPECT_EQ(e.provenance.method, "paired_point");
-      EXPECT_EQ(e.provenance.sample_count, 6);
+      EXPECT_EQ(e.provenance.samples, 6);
       EXPECT_LT((e.covariance - Mat6::Identity() * 1e-6).norm(), 1e-18);
-      EXPECT_LT((e.T_parent_child.translation() - Vec3(1, 2, 3)).norm(), 1e-15);
+      EXPECT_LT((e.translation - Vec3(1, 2, 3)).norm(), 1e-15);
     }
   }
   EXPECT_TRUE(found);
@@ -528,6 +529,8 @@ TEST(FrameGraph, RepeatedStampReplacesNewestAndCounts) {
 }
 
 TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
+  // A time jump is the clock going back (setCurrentTime: ROS time under a restarting bag), never one body's
+  // sample: a lagging or wrongly stamped body must not clear the others.
   FrameGraph g;
   g.setTracked("tracker", "a");
   g.setTracked("tracker", "b");
@@ -537,14 +540,20 @@ TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
     g.addTrackedSample("b", 50.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
   }
   EXPECT_EQ(g.timeJumps(), 0u);
-  // The bag restarts: a stamp 40 s earlier.
-  EXPECT_EQ(g.addTrackedSample("a", 10.0, Mat3::Identity(), Vec3(1, 0, 0)), InsertResult::TimeJumpCleared);
+  // One body's sample 40 s in the past: dropped as out of order, nothing cleared.
+  EXPECT_EQ(g.addTrackedSample("a", 10.0, Mat3::Identity(), Vec3(1, 0, 0)), InsertResult::DroppedOutOfOrder);
+  EXPECT_EQ(g.timeJumps(), 0u);
+  EXPECT_EQ(g.trackedSamples("a").size(), 100u);
+  EXPECT_EQ(g.trackedSamples("b").size(), 100u);
+  // The clock restarts 40 s earlier (a bag restart): every tracked buffer is cleared.
+  EXPECT_EQ(g.setCurrentTime(10.0), InsertResult::TimeJumpCleared);
   EXPECT_EQ(g.timeJumps(), 1u);
   EXPECT_DOUBLE_EQ(g.now(), 10.0);
-  EXPECT_EQ(g.trackedSamples("a").size(), 1u);
+  EXPECT_EQ(g.trackedSamples("a").size(), 0u);
   EXPECT_EQ(g.trackedSamples("b").size(), 0u);
-  EXPECT_EQ(g.tryLookup("b", "tip").status, LookupStatus::Missing);
-  LookupResult r = g.tryLookup("tracker", "tip");
+  EXPECT_EQ(g.tryLookup("b", "tip").status, LookupStatus::NoData);
+  EXPECT_EQ(g.addTrackedSample("a", 10.0, Mat3::Identity(), Vec3(1, 0, 0)), InsertResult::Inserted);
+  LookupResult r = g.tryLookup("a", "tip");
   ASSERT_TRUE(r.ok()) << r.message;
   EXPECT_NEAR(r.T_target_source.translation().z(), 0.1, 1e-15);  // the static edge survived
   EXPECT_EQ(g.staticEdges().size(), 1u);
@@ -554,6 +563,125 @@ TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
   EXPECT_EQ(g.setCurrentTime(2.0), InsertResult::TimeJumpCleared);
   EXPECT_EQ(g.timeJumps(), 2u);
   EXPECT_EQ(g.trackedSamples("a").size(), 0u);
+}
+
+TEST(FrameGraph, LaggingBodyDoesNotClearOthersAndGoesStale) {
+  // With the clock driven from outside (the node: ROS time), a body whose stamps lag by seconds keeps its own
+  // samples and is STALE; the others stay valid.
+  FrameGraphConfig config;
+  config.external_clock = true;
+  FrameGraph g(config);
+  TrackedEdgeConfig edge;
+  edge.max_age = 0.1;
+  edge.default_covariance = Mat6::Identity() * 1e-8;
+  g.setTracked("tracker", "a", edge);
+  g.setTracked("tracker", "b", edge);
+  g.setCurrentTime(100.0);
+  g.addTrackedSample("a", 100.0, Mat3::Identity(), Vec3::Zero());
+  EXPECT_EQ(g.addTrackedSample("b", 95.0, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);
+  EXPECT_EQ(g.timeJumps(), 0u);
+  EXPECT_EQ(g.tryLookup("tracker", "a").status, LookupStatus::Ok);
+  const LookupResult r = g.tryLookup("tracker", "b");
+  EXPECT_EQ(r.status, LookupStatus::Stale);
+  EXPECT_NEAR(r.age, 5.0, 1e-9);
+  EXPECT_DOUBLE_EQ(r.stamp, 100.0);  // a failure carries the time it was judged at
+}
+
+TEST(FrameGraph, FutureStampsAreRefusedAgainstAnExternalClock) {
+  FrameGraphConfig config;
+  config.external_clock = true;
+  config.future_tolerance = 0.5;
+  FrameGraph g(config);
+  TrackedEdgeConfig edge;
+  edge.default_covariance = Mat6::Identity() * 1e-8;
+  g.setTracked("tracker", "a", edge);
+  g.setTracked("tracker", "b", edge);
+  // Before the clock runs (now 0, sim time before the first /clock) nothing can be judged: accepted.
+  EXPECT_EQ(g.addTrackedSample("a", 1e6, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);
+  EXPECT_DOUBLE_EQ(g.now(), 0.0);  // samples do not move an external clock
+  g.setCurrentTime(2e6);
+  g.addTrackedSample("a", 2e6, Mat3::Identity(), Vec3::Zero());
+  EXPECT_EQ(g.addTrackedSample("b", 2e6 + 0.4, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);
+  EXPECT_EQ(g.addTrackedSample("b", 2e6 + 5.0, Mat3::Identity(), Vec3::Zero()), InsertResult::RejectedFuture);
+  EXPECT_EQ(g.trackedEdges().back().rejected_future, 1u);
+  EXPECT_EQ(g.trackedSamples("b").size(), 1u);
+  // The wrongly stamped body moved nothing: the other body is still fresh.
+  EXPECT_EQ(g.tryLookup("tracker", "a").status, LookupStatus::Ok);
+  // A lost report is never refused: it is placed at the clock.
+  EXPECT_EQ(g.markMissing("b", 2e6 + 50.0), InsertResult::Inserted);
+  EXPECT_EQ(g.tryLookup("tracker", "b").status, LookupStatus::Missing);
+}
+
+TEST(FrameGraph, LostReportOlderThanTheNewestSampleStillMarksTheBodyLost) {
+  // A receive-time stamp behind the driver's stamps (stamp 0 reports use the receive time): the body is lost.
+  FrameGraph g;
+  TrackedEdgeConfig edge;
+  edge.default_covariance = Mat6::Identity() * 1e-8;
+  g.setTracked("tracker", "a", edge);
+  g.addTrackedSample("a", 10.0, Mat3::Identity(), Vec3::Zero());
+  g.markMissing("a", 9.99);
+  EXPECT_EQ(g.tryLookup("tracker", "a").status, LookupStatus::Missing);
+  EXPECT_EQ(g.tryLookup("tracker", "a", 10.0).status, LookupStatus::Ok);  // the history before it is kept
+}
+
+TEST(FrameGraph, PlaceholderEdgesAreUncalibratedUntilReplaced) {
+  FrameGraph g;
+  g.setTracked("tracker", "patient_ref");
+  StaticEdge ct;
+  ct.parent = "patient_ref";
+  ct.child = "ct";
+  ct.covariance = Mat6::Identity() * 1e-4;
+  ct.placeholder = true;
+  g.addStatic(ct);
+  g.addStatic("ct", "target", Mat3::Identity(), Vec3(0, 0, 0.05));
+  g.addTrackedSample("patient_ref", 1.0, Mat3::Identity(), Vec3::Zero(), Mat6::Identity() * 1e-8);
+  LookupResult r = g.tryLookup("tracker", "target");
+  ASSERT_EQ(r.status, LookupStatus::Uncalibrated);
+  EXPECT_EQ(g.frameName(r.offending_child), "ct");
+  EXPECT_NE(r.message.find("'patient_ref' -> 'ct'"), std::string::npos) << r.message;
+  EXPECT_EQ(g.tryLookup("ct", "target").status, LookupStatus::Ok);  // a chain beside the placeholder is fine
+  EXPECT_THROW(g.lookup("tracker", "target"), UncalibratedError);
+  EXPECT_EQ(g.edgeKind("ct"), EdgeKind::Placeholder);
+  for (const FrameInfo& f : g.listFrames()) {
+    if (f.name == "ct") {
+      EXPECT_EQ(f.status, LookupStatus::Uncalibrated);
+    }
+  }
+  ct.placeholder = false;
+  ct.translation = Vec3(0.1, 0, 0);
+  g.replaceStatic(ct);
+  r = g.tryLookup("tracker", "target");
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_NEAR(r.T_target_source.translation().x(), 0.1, 1e-15);
+}
+
+TEST(FrameGraph, NonFiniteFiguresAreNeverValid) {
+  // A covariance near overflow propagates to Inf: refused as NON_FINITE rather than reported with Inf figures.
+  FrameGraph g;
+  TrackedEdgeConfig edge;
+  g.setTracked("tracker", "a", edge);
+  g.addStatic("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.2));
+  Mat6 huge = Mat6::Identity() * 1e306;
+  g.addTrackedSample("a", 1.0, expSO3(Vec3(0.3, 0.2, 0.1)), Vec3(1e3, 0, 0), huge);
+  const LookupResult r = g.tryLookup("tracker", "tip", 0.0, Vec3(1e3, 1e3, 1e3));
+  EXPECT_EQ(r.status, LookupStatus::NonFinite) << r.message;
+}
+
+TEST(FrameGraph, RotationWarningWhenInterpolatingAcrossLargeRotations) {
+  FrameGraph g;
+  TrackedEdgeConfig edge;
+  edge.default_covariance = Mat6::Identity() * 1e-8;
+  edge.max_rotation_warning = 10.0 * M_PI / 180.0;
+  g.setTracked("tracker", "a", edge);
+  g.addTrackedSample("a", 1.0, Mat3::Identity(), Vec3::Zero());
+  g.addTrackedSample("a", 1.1, expSO3(Vec3(0, 0, 20.0 * M_PI / 180.0)), Vec3::Zero());
+  LookupResult r = g.tryLookup("tracker", "a", 1.05);
+  ASSERT_TRUE(r.ok()) << r.message;
+  EXPECT_NEAR(r.max_interpolated_rotation, 20.0 * M_PI / 180.0, 1e-9);
+  EXPECT_NE(r.warning.find("20 deg"), std::string::npos) << r.warning;
+  EXPECT_NE(r.warning.find("'tracker' -> 'a'"), std::string::npos) << r.warning;
+  r = g.tryLookup("tracker", "a", 1.1);  // an exact sample: no interpolation, no warning
+  EXPECT_TRUE(r.warning.empty());
 }
 
 // 60 s at 1 kHz: the buffer stays bounded by age (10 s) and by count.

@@ -16,50 +16,48 @@ namespace {
 Vec3 axisOf(int k) { return Vec3(1.0 + k, 0.5 * k - 1.0, 2.0).normalized(); }
 Mat3 rotationOf(int k, double n) { return expSO3(axisOf(k) * (n * 1e-4)); }
 
-double steadySeconds() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
 TEST(FrameGraphConcurrency, FourWritersFourReadersNoTornReads) {
+  // Deterministic in what it checks: each writer inserts a fixed sequence with its own synthetic stamps
+  // (1 ms apart), so descheduling on a loaded machine changes only how reads and writes interleave, never
+  // which results are correct; readers run until every writer is done. (A wall-clock version failed once on a
+  // loaded 2-core machine: a writer descheduled for over a second made its stamp a "time jump" that cleared
+  // every buffer under a reader.)
   constexpr int kBodies = 4;
+  constexpr int kSamples = 20000;
   FrameGraph g;
   TrackedEdgeConfig cfg;
-  cfg.max_age = 30.0;  // threads may be descheduled on a loaded machine
-  cfg.buffer_duration = 1.0;
+  cfg.max_age = 1e6;           // staleness is not what this test is about
+  cfg.buffer_duration = 1.0;   // 1000 samples: writers prune while readers read
   cfg.default_covariance = Mat6::Identity() * 1e-6;
   for (int k = 0; k < kBodies; ++k) {
     g.setTracked("tracker", "body" + std::to_string(k), cfg);
     g.addStatic("body" + std::to_string(k), "tip" + std::to_string(k), Mat3::Identity(), Vec3(0, 0, 0.1));
   }
-  std::atomic<bool> stop{false};
+  std::atomic<int> writers_left{kBodies};
   std::atomic<long> writes{0}, reads{0}, bad{0}, failed{0};
   std::vector<std::thread> threads;
   for (int k = 0; k < kBodies; ++k) {
     threads.emplace_back([&, k] {
       const std::string body = "body" + std::to_string(k);
-      double n = 0;
-      double last = 0.0;
-      while (!stop.load(std::memory_order_relaxed)) {
-        double stamp = steadySeconds();
-        if (stamp <= last) stamp = last + 1e-6;
-        last = stamp;
+      for (int n = 1; n <= kSamples; ++n) {
+        const double stamp = 1000.0 + 1e-3 * n;
         g.addTrackedSample(body, stamp, rotationOf(k, n), Vec3(k, n, stamp));
-        n += 1;
         writes.fetch_add(1, std::memory_order_relaxed);
-        if (static_cast<long>(n) % 64 == 0) std::this_thread::yield();
+        if (n % 64 == 0) std::this_thread::yield();
       }
+      writers_left.fetch_sub(1);
     });
   }
   for (int r = 0; r < 4; ++r) {
     threads.emplace_back([&, r] {
       LookupResult res;
       long i = 0;
-      while (!stop.load(std::memory_order_relaxed)) {
+      while (writers_left.load(std::memory_order_relaxed) > 0) {
         const int k = static_cast<int>((i + r) % kBodies);
         const bool via_tip = (i % 2) == 1;
         ++i;
         g.tryLookup("tracker", (via_tip ? "tip" : "body") + std::to_string(k), 0.0, Vec3::Zero(), 0.95, res);
-        if (res.status == LookupStatus::Missing) continue;  // before the first sample
+        if (res.status == LookupStatus::NoData) continue;  // before the first sample
         if (!res.ok()) {
           failed.fetch_add(1);
           continue;
@@ -77,17 +75,16 @@ TEST(FrameGraphConcurrency, FourWritersFourReadersNoTornReads) {
       }
     });
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(2000));
-  stop = true;
   for (std::thread& t : threads) t.join();
   EXPECT_EQ(bad.load(), 0);
   EXPECT_EQ(failed.load(), 0);
-  EXPECT_GT(reads.load(), 1000);
-  EXPECT_GT(writes.load(), 1000);
+  EXPECT_GT(reads.load(), 100);
+  EXPECT_EQ(writes.load(), kBodies * kSamples);
   // Buffers stayed bounded by age (1 s) even at full writer speed.
   for (const TrackedEdgeInfo& e : g.trackedEdges()) {
     const std::vector<TrackedSample> s = g.trackedSamples(e.child);
     EXPECT_LE(s.back().stamp - s.front().stamp, 1.0 + 1e-9);
+    EXPECT_DOUBLE_EQ(s.back().stamp, 1000.0 + 1e-3 * kSamples);
   }
 }
 

@@ -25,25 +25,25 @@ const Vec3 kPost(0.05, 0.10, -1.20);    // tracker frame, m
 
 // N poses about the pivot: R_k = Exp(w_k) R0, w_k uniform in +-half_range (rad) per axis (axis_mask selects
 // which axes rotate), p_k = post - R_k tip + noise.
-std::vector<ToolPose> makePoses(std::mt19937& rng, int n, double half_range, double noise_sigma,
+std::vector<RigidPose> makePoses(std::mt19937& rng, int n, double half_range, double noise_sigma,
                                 const Vec3& axis_mask = Vec3::Ones()) {
   std::uniform_real_distribution<double> u(-half_range, half_range);
   std::normal_distribution<double> g(0.0, noise_sigma > 0 ? noise_sigma : 1.0);
   const Mat3 R0 = rodrigues(Vec3(1, 2, 3), 2.0);
-  std::vector<ToolPose> poses;
+  std::vector<RigidPose> poses;
   for (int k = 0; k < n; ++k) {
     const Vec3 w(u(rng), u(rng), u(rng));
-    ToolPose P;
+    RigidPose P;
     P.R = expSO3(w.cwiseProduct(axis_mask)) * R0;
-    P.p = kPost - P.R * kTip;
-    if (noise_sigma > 0) P.p += Vec3(g(rng), g(rng), g(rng));
+    P.t = kPost - P.R * kTip;
+    if (noise_sigma > 0) P.t += Vec3(g(rng), g(rng), g(rng));
     poses.push_back(P);
   }
   return poses;
 }
 
 // Independent solution: dense SVD of the stacked 3N x 6 system [R_k -I][tip; post] = -p_k.
-Eigen::Matrix<double, 6, 1> denseSvdSolve(const std::vector<ToolPose>& poses, const std::vector<bool>& used,
+Eigen::Matrix<double, 6, 1> denseSvdSolve(const std::vector<RigidPose>& poses, const std::vector<bool>& used,
                                           double* cond = nullptr) {
   int n = 0;
   for (bool b : used) n += b;
@@ -54,7 +54,7 @@ Eigen::Matrix<double, 6, 1> denseSvdSolve(const std::vector<ToolPose>& poses, co
     if (!used[k]) continue;
     A.block<3, 3>(row, 0) = orthonormalizeSvd(poses[k].R);
     A.block<3, 3>(row, 3) = -Mat3::Identity();
-    c.segment<3>(row) = -poses[k].p;
+    c.segment<3>(row) = -poses[k].t;
     row += 3;
   }
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -62,10 +62,10 @@ Eigen::Matrix<double, 6, 1> denseSvdSolve(const std::vector<ToolPose>& poses, co
   return svd.solve(c);
 }
 
-std::vector<ToolPose> readIgstk(const std::string& path) {
+std::vector<RigidPose> readIgstk(const std::string& path) {
   std::ifstream f(path);
   EXPECT_TRUE(f.good()) << path;
-  std::vector<ToolPose> poses;
+  std::vector<RigidPose> poses;
   std::string line;
   while (std::getline(f, line)) {
     if (line.empty() || line[0] == '#') continue;
@@ -74,27 +74,27 @@ std::vector<ToolPose> readIgstk(const std::string& path) {
     std::istringstream s(line);
     double tx, ty, tz, qx, qy, qz, qw;
     s >> tx >> ty >> tz >> qx >> qy >> qz >> qw;
-    ToolPose P;
+    RigidPose P;
     Quat q = quaternionFromXyzw(qx, qy, qz, qw);
     q.normalize();  // 6-digit quaternions
     P.R = q.toRotationMatrix();
-    P.p = 1e-3 * Vec3(tx, ty, tz);
+    P.t = 1e-3 * Vec3(tx, ty, tz);
     poses.push_back(P);
   }
   return poses;
 }
 
-std::vector<ToolPose> readMatrices(const std::string& path) {
+std::vector<RigidPose> readMatrices(const std::string& path) {
   std::ifstream f(path);
   EXPECT_TRUE(f.good()) << path;
-  std::vector<ToolPose> poses;
+  std::vector<RigidPose> poses;
   Eigen::Matrix4d M;
   while (true) {
     for (int i = 0; i < 16; ++i)
       if (!(f >> M(i / 4, i % 4))) return poses;
-    ToolPose P;
+    RigidPose P;
     P.R = M.topLeftCorner<3, 3>();
-    P.p = 1e-3 * M.topRightCorner<3, 1>();
+    P.t = 1e-3 * M.topRightCorner<3, 1>();
     poses.push_back(P);
   }
 }
@@ -107,9 +107,9 @@ double bound99(const Mat3& cov) {
 }
 
 // Adds an error of magnitude `magnitude` (m) in a random direction to pose k's position.
-void corrupt(ToolPose& P, double magnitude, std::mt19937& rng) {
+void corrupt(RigidPose& P, double magnitude, std::mt19937& rng) {
   std::normal_distribution<double> g(0.0, 1.0);
-  P.p += magnitude * Vec3(g(rng), g(rng), g(rng)).normalized();
+  P.t += magnitude * Vec3(g(rng), g(rng), g(rng)).normalized();
 }
 
 }  // namespace
@@ -142,7 +142,7 @@ TEST(PivotCalibration, MatchesDenseSvdAndReportsHonestStatistics) {
   Vec3 ss_axes = Vec3::Zero();
   Eigen::MatrixXd A(3 * poses.size(), 6);
   for (std::size_t k = 0; k < poses.size(); ++k) {
-    const Vec3 res = poses[k].R * r.tip_offset + poses[k].p - r.pivot_point;
+    const Vec3 res = poses[k].R * r.tip_offset + poses[k].t - r.pivot_point;
     ss += res.squaredNorm();
     ss_axes += res.cwiseAbs2();
     EXPECT_NEAR(r.residual_distances[k], res.norm(), 1e-15);
@@ -176,7 +176,7 @@ TEST(PivotCalibration, MonteCarloTipCovariance) {
   std::normal_distribution<double> g(0.0, sigma);
   for (int k = 0; k < K; ++k) {
     auto poses = clean;
-    for (ToolPose& P : poses) P.p += Vec3(g(rng), g(rng), g(rng));
+    for (RigidPose& P : poses) P.t += Vec3(g(rng), g(rng), g(rng));
     const PivotCalibrationResult r = pivotCalibration(poses);
     pred += r.tip_covariance;
     tips.push_back(r.tip_offset);
@@ -196,9 +196,9 @@ TEST(PivotCalibration, MonteCarloTipCovariance) {
 TEST(PivotCalibration, OutliersAreRejectedIteratively) {
   std::mt19937 rng(14);
   auto poses = makePoses(rng, 50, 0.3, 0.2e-3);
-  poses[3].p += Vec3(0.02, 0, 0);
-  poses[17].p += Vec3(0, -0.01, 0.005);
-  poses[40].p += Vec3(0.004, 0.004, 0);
+  poses[3].t += Vec3(0.02, 0, 0);
+  poses[17].t += Vec3(0, -0.01, 0.005);
+  poses[40].t += Vec3(0.004, 0.004, 0);
   const PivotCalibrationResult r = pivotCalibration(poses);
   EXPECT_FALSE(r.used[3]);
   EXPECT_FALSE(r.used[17]);
@@ -242,7 +242,7 @@ TEST(PivotCalibration, DegenerateAndInvalidSetsAreRefused) {
   EXPECT_THROW(pivotCalibration(makePoses(rng, 9, 0.4, 0.1e-3)), DegenerateInputError);
   // NaN and a non-rotation.
   poses = makePoses(rng, 20, 0.4, 0.1e-3);
-  poses[5].p.x() = std::nan("");
+  poses[5].t.x() = std::nan("");
   EXPECT_THROW(pivotCalibration(poses), InvalidInputError);
   poses = makePoses(rng, 20, 0.4, 0.1e-3);
   poses[2].R *= 1.1;
@@ -337,11 +337,11 @@ TEST(PivotCalibrationOutliers, StandardizedResidualIsTheLeaveOneOutProduct) {
   o.min_poses = 5;
   const PivotCalibrationResult r = pivotCalibration(poses, o);
   for (std::size_t k = 0; k < poses.size(); ++k) {
-    std::vector<ToolPose> others = poses;
+    std::vector<RigidPose> others = poses;
     others.erase(others.begin() + k);
     const PivotCalibrationResult loo = pivotCalibration(others, o);
-    const Vec3 r_k = poses[k].R * r.tip_offset + poses[k].p - r.pivot_point;
-    const Vec3 r_del = poses[k].R * loo.tip_offset + poses[k].p - loo.pivot_point;
+    const Vec3 r_k = poses[k].R * r.tip_offset + poses[k].t - r.pivot_point;
+    const Vec3 r_del = poses[k].R * loo.tip_offset + poses[k].t - loo.pivot_point;
     const double s = r.standardized_residuals[k];
     EXPECT_NEAR(s * s, r_k.dot(r_del), 1e-9 * s * s) << "pose " << k;
     EXPECT_GE(s, r.residual_distances[k]) << "pose " << k;  // (I - H_kk)^-1 >= I
@@ -414,11 +414,12 @@ TEST(PivotCalibrationOutliers, OutlierMatrixSmallN) {
       EXPECT_EQ(found, c.outliers) << "N " << c.n << ", " << mag << " sigma";
       EXPECT_EQ(r.poses_rejected, c.outliers) << "N " << c.n << ", " << mag << " sigma";
       // Then the result is the plain fit of the good poses.
-      std::vector<ToolPose> good;
+      std::vector<RigidPose> good;
       for (std::size_t k = 0; k < poses.size(); ++k)
         if (r.used[k]) good.push_back(poses[k]);
       PivotCalibrationOptions plain = o;
       plain.reject_outliers = false;
+      plain.min_poses = static_cast<int>(good.size());
       const PivotCalibrationResult g = pivotCalibration(good, plain);
       EXPECT_LT((r.tip_offset - g.tip_offset).norm(), 1e-12);
       EXPECT_LT((r.tip_covariance - g.tip_covariance).norm(), 1e-9 * g.tip_covariance.norm());

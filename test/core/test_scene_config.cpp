@@ -205,9 +205,9 @@ TEST(SceneConfig, RefusesBadCovariance) {
 
 TEST(SceneConfig, RefusesUnknownMessageType) {
   std::string yaml = kRoot + kBody;
-  yaml.replace(yaml.find("PoseStamped"), 11, "PoseArray");
-  expectRefused(yaml, {"scene: tracked body 'pointer': unknown message type 'PoseArray' (expected PoseStamped, "
-                       "TransformStamped or PoseWithCovarianceStamped)"});
+  yaml.replace(yaml.find("PoseStamped"), 11, "PoseTwist");
+  expectRefused(yaml, {"scene: tracked body 'pointer': unknown message type 'PoseTwist' (expected PoseStamped, "
+                       "TransformStamped, PoseWithCovarianceStamped or PoseArray)"});
 }
 
 TEST(SceneConfig, RefusesMessageErrorModelWithoutCovarianceMessage) {
@@ -264,7 +264,9 @@ TEST(SceneConfig, RefusesNonUnitQuaternion) {
 
 TEST(SceneConfig, RefusesNegativeMaxAgeAndBadScale) {
   std::string yaml = kRoot + kBody + "    max_age: -0.1\n";
-  expectRefused(yaml, {"tracked body 'pointer'", "max_age must be >= 0"});
+  expectRefused(yaml, {"tracked body 'pointer'", "max_age must be > 0"});
+  // max_age 0 used to mean "never stale": refused, a body that never goes stale hides a dead tracker.
+  expectRefused(kRoot + kBody + "    max_age: 0\n", {"tracked body 'pointer'", "max_age must be > 0"});
   yaml = kRoot + kBody + "    unit_scale: 0\n";
   expectRefused(yaml, {"tracked body 'pointer'", "unit_scale must be > 0"});
 }
@@ -297,7 +299,7 @@ TEST(SceneConfig, ReportsLineNumbersAndSyntaxErrors) {
 TEST(SceneConfig, ValidateRechecksAModifiedScene) {
   SceneConfig s = parseSceneConfig(kRoot + kBody + "static_edges:\n  - {parent: pointer, child: tip}\n", "scene");
   validateSceneConfig(s);
-  StaticEdgeConfig loop;
+  StaticEdge loop;
   loop.parent = "tip";
   loop.child = "tracker";
   s.static_edges.push_back(loop);

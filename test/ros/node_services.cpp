@@ -284,10 +284,10 @@ TEST_F(NodeServices, CalibratePivotGivenPosesKnownAnswerAndStore) {
   srv.request.action = surgnav::CalibratePivot::Request::SOLVE_GIVEN;
   srv.request.poses = pivotPoses(tip, pivot, 40, 3, 0.1e-3);
   srv.request.reject_outliers = true;
-  std::vector<surgnav::ToolPose> poses;
+  std::vector<surgnav::RigidPose> poses;
   for (const auto& p : srv.request.poses) {
     const auto T = asNodeReadsIt(p);
-    poses.push_back(surgnav::ToolPose{T.R, T.t});
+    poses.push_back(surgnav::RigidPose{T.R, T.t});
   }
   surgnav::PivotCalibrationOptions options;
   options.reject_outliers = true;

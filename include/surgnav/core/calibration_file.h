@@ -1,4 +1,4 @@
-// Persistence of calibrations and registrations: the calibration file (CONVENTIONS.md section 7).
+// Persistence of calibrations and registrations: the calibration file (doc/conventions.md section 7).
 //
 // A YAML file of static edges T_parent_child with covariance and provenance, written atomically and never
 // lost on a crash:
@@ -13,7 +13,7 @@
 //       translation: [0.0012, -0.0003, -0.1601]    # t_parent_child, m
 //       rotation: [0, 0, 0, 1]                      # R_parent_child, unit quaternion x y z w (|q| = 1 +- 1e-6)
 //       covariance: [36 numbers]                    # row-major over [dx dy dz drx dry drz], dt and dtheta in
-//                                                   # the PARENT frame (CONVENTIONS.md section 3); m^2, rad^2
+//                                                   # the PARENT frame (doc/conventions.md section 3); m^2, rad^2
 //       bounds: [6 numbers]                         # optional worst-case bounds (m, rad), each >= 0
 //       provenance:
 //         date: "2024-05-01T12:00:00Z"              # ISO 8601 UTC of the calibration
@@ -28,10 +28,11 @@
 // say `checksum: none` to skip the check (every entry is still validated). Unknown keys are refused.
 //
 // Saving (saveCalibrationFile): the new content is written to a temp file in the same directory, fsync'ed,
-// read back and checked, then renamed over the target, and the directory is fsync'ed. Exactly one backup
-// <file>.bak holds the previous good file: before the rename the current file, if it loads and validates, is
-// copied to <file>.bak (atomically, same temp/fsync/rename steps). A current file that is corrupt is NOT
-// copied over the backup (the good backup stays); it is moved aside to <file>.corrupt for inspection.
+// read back and checked, then renamed over the target, and the directory is fsync'ed. The last five good files
+// are kept: before the rename the current file, if it loads and validates, is copied to <file>.bak (atomically,
+// same temp/fsync/rename steps) after the older backups moved up one (<file>.bak -> <file>.bak.2 ... .bak.5). A
+// current file that is corrupt is NOT copied over a backup (the good backups stay); it is moved aside to
+// <file>.corrupt for inspection.
 // At every instant the target is either the old or the new complete file. Saves within one process are
 // serialised by a mutex; concurrent writers in different processes are not supported.
 #pragma once
@@ -41,42 +42,25 @@
 #include <string>
 #include <vector>
 
-#include "surgnav/core/scene_config.h"
+#include "surgnav/core/static_edge.h"
 #include "surgnav/core/types.h"
 
 namespace surgnav {
 
 /// Format version written by this code; files with a higher version are refused.
 constexpr int kCalibrationFormatVersion = 1;
-
-struct CalibrationProvenance {
-  std::string date;       ///< ISO 8601 UTC, e.g. "2024-05-01T12:00:00Z"
-  std::string method;     ///< pivot, paired_point, set_transform, manual, ...
-  int64_t samples = 0;    ///< number of poses / fiducials / samples used
-  double residual = 0.0;  ///< RMS residual of the fit (m)
-  std::string note;       ///< free text (optional)
-};
-
-/// One stored static edge T_parent_child.
-struct CalibrationEntry {
-  std::string parent;
-  std::string child;
-  Mat3 rotation = Mat3::Identity();  ///< R_parent_child
-  Vec3 translation = Vec3::Zero();   ///< t_parent_child (m)
-  Mat6 covariance = Mat6::Zero();    ///< message convention (CONVENTIONS.md section 3), parent frame
-  std::optional<Vec6> bounds;        ///< worst-case per component (m, rad)
-  CalibrationProvenance provenance;
-};
+/// How many good previous files are kept: <file>.bak (the newest), <file>.bak.2, ... <file>.bak.5.
+constexpr int kCalibrationBackups = 5;
 
 struct CalibrationData {
   int version = kCalibrationFormatVersion;
   std::string saved;  ///< ISO 8601 UTC time of the save that wrote the file (set by saveCalibrationFile)
-  std::vector<CalibrationEntry> entries;
+  std::vector<StaticEdge> entries;
 
   /// The entry whose child is `child`, or nullptr.
-  const CalibrationEntry* find(const std::string& child) const;
+  const StaticEdge* find(const std::string& child) const;
   /// Replaces the entry with the same child, or appends it.
-  void upsert(const CalibrationEntry& entry);
+  void upsert(const StaticEdge& entry);
   /// Removes the entry with this child; returns whether there was one.
   bool remove(const std::string& child);
 };
@@ -110,28 +94,17 @@ struct CalibrationLoadResult {
   std::string main_error;  ///< why the main file was not used, when source == Backup
 };
 
-/// Loads <path>; when it is missing or refused, falls back to <path>.bak (and says so). Throws ConfigError
-/// with both problems when the main file is refused and the backup is missing or refused too.
+/// Loads <path>; when it is missing or refused, falls back to the newest backup that loads (and says so).
+/// Throws ConfigError with every problem when the main file is refused and no backup loads.
 CalibrationLoadResult loadCalibrationWithFallback(const std::string& path);
 
-/// <path>.bak
-std::string calibrationBackupPath(const std::string& path);
+/// Backup k (1 = the newest): <path>.bak, <path>.bak.2, ...
+std::string calibrationBackupPath(const std::string& path, int k = 1);
 /// <path>.corrupt
 std::string calibrationCorruptPath(const std::string& path);
 /// Current time as ISO 8601 UTC, "YYYY-MM-DDTHH:MM:SSZ".
 std::string isoTimestampUtc();
 /// CRC-32 (IEEE 802.3, reflected, as zlib) of a byte string.
 uint32_t crc32(const std::string& bytes);
-
-/// Static edge <-> calibration entry.
-StaticEdgeConfig toStaticEdge(const CalibrationEntry& entry);
-CalibrationEntry toCalibrationEntry(const StaticEdgeConfig& edge, const CalibrationProvenance& provenance);
-
-/// Applies stored entries to a scene: each replaces the static edge with the same child (its parent may
-/// change) or adds a new static frame; placeholders replaced this way are no longer placeholders. Refuses
-/// (ConfigError naming the entry) an entry for a tracked frame, and re-validates the scene (unknown parent,
-/// loop). Returns one line per applied entry, for the log.
-std::vector<std::string> applyCalibration(SceneConfig& scene, const CalibrationData& data,
-                                          const std::string& name = "calibration file");
 
 }  // namespace surgnav

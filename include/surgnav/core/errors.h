@@ -45,13 +45,19 @@ class TreeStructureError : public Error {
   using Error::Error;
 };
 
+/// A chain through a placeholder edge (a registration or calibration that has not been made yet).
+class UncalibratedError : public Error {
+ public:
+  using Error::Error;
+};
+
 /// A tracked edge whose newest sample is older than its max_age.
 class StaleDataError : public Error {
  public:
   using Error::Error;
 };
 
-/// A tracked edge whose body the tracker reported lost (or sent NaN for).
+/// A tracked edge whose body the tracker reported lost (or sent NaN for), or that has no sample yet.
 class MissingDataError : public Error {
  public:
   using Error::Error;

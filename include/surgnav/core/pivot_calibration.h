@@ -64,11 +64,6 @@
 
 namespace surgnav {
 
-/// One tracked pose T_tracker_tool: R (orthonormal up to rotation_tolerance) and p (m).
-struct ToolPose {
-  Mat3 R = Mat3::Identity();
-  Vec3 p = Vec3::Zero();
-};
 
 /// Gates of pivotCalibration(), with their defaults.
 struct PivotCalibrationOptions {
@@ -121,7 +116,7 @@ struct PivotCalibrationResult {
 /// non-rotation; DegenerateInputError for too few poses, a static or near-static set (angular spread below
 /// the gate), or an ill-conditioned set (condition number above the gate), before and after outlier
 /// rejection; each message gives the number and the limit.
-PivotCalibrationResult pivotCalibration(const std::vector<ToolPose>& T_tracker_tool,
+PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& T_tracker_tool,
                                         const PivotCalibrationOptions& options = PivotCalibrationOptions());
 
 /// Median of the chi distribution with 3 degrees of freedom, sqrt of the chi-square(3) median (1.5381722...),

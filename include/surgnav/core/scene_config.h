@@ -18,19 +18,27 @@
 //     - frame: pointer           # required; the body frame (child of the tracked edge)
 //       parent: tracker          # required; the tracker frame (header.frame_id of the messages)
 //       topic: /ndi/pointer      # required
-//       message_type: PoseStamped  # PoseStamped | TransformStamped | PoseWithCovarianceStamped
-//       frame_id: tracker        # expected header.frame_id of the messages; default = parent
-//       max_age: 0.2             # s, >= 0; newest sample older than this = STALE (0 = never stale)
+//       message_type: PoseStamped  # PoseStamped | TransformStamped | PoseWithCovarianceStamped | PoseArray
+//       index: 0                 # PoseArray only (required there): the body's position in the array
+//       frame_id: tracker        # expected header.frame_id of the messages; default = parent. An empty or
+//                                # slash-prefixed frame_id ("" or "/tracker", as older drivers send) is taken
+//                                # as this frame and counted in /diagnostics
+//       max_age: 0.2             # s, > 0; newest sample older than this = STALE
 //       unit_scale: 1.0          # > 0; message translation * unit_scale = metres (0.001 for mm)
+//       max_distance: 10.0       # m, > 0; a body farther from the tracker is refused (millimetres in a metre scene)
+//       fit_error_topic: /atracsys/pointer/registration_error   # optional std_msgs/Float64, the driver's RMS
+//                                # marker-fit residual (m): markers FLE = max(fle_rms, sqrt(N/(N-2)) fit_error)
 //       error_model:             # required
 //         type: markers          # fixed | message | markers
 //         # fixed:   covariance: [36 numbers] (row-major, [dx dy dz drx dry drz] in the parent frame,
-//         #          CONVENTIONS.md section 3) or sigmas: [6 numbers] (m, rad; diagonal), optional bounds: [6]
+//         #          doc/conventions.md section 3) or sigmas: [6 numbers] (m, rad; diagonal), optional bounds: [6]
 //         # message: the PoseWithCovarianceStamped's own covariance (needs that message type)
 //         # markers: markers: [[x, y, z], ...] (body frame, m, >= 3, not collinear) and either
 //         #          fle_rms: 0.00025 (3-D RMS per marker, m: per-axis sigma = fle_rms / sqrt(3)) or
 //         #          fle_sigma: (per-axis sigma, m) or marker_covariances: [[9 numbers], ...] (m^2, row-major, in the
-//         #          TRACKER (parent) frame, as body_error_model.h takes them)
+//         #          TRACKER (parent) frame, as body_error_model.h takes them); fit: svd | ml, how the tracker
+//         #          fits the pose (default svd: the unweighted SVD fit of every optical tracker; ml = the
+//         #          covariance-weighted maximum-likelihood fit)
 //   static_edges:
 //     - parent: pointer          # required
 //       child: pointer_tip       # required
@@ -53,12 +61,15 @@
 //                                  # bridge when that is longer than 20
 //   calibration_file: ~/.ros/surgnav/calibration.yaml   # "" = no persistence; "~/" = $HOME; a relative
 //                                                       # path is relative to the scene file's directory
-//   bound_sigmas: 3              # k in b_i = k sigma_i (CONVENTIONS.md section 4), > 0
-//   interpolation:
+//   locked: false                # true = start write-protected (~lock; every write service refuses)
+//   bound_sigmas: 3              # k in b_i = k sigma_i (doc/conventions.md section 4), > 0
+//   interpolation:               # the time rules (doc/conventions.md section 5)
 //     max_gap: 0.5               # s, largest gap between two samples interpolated across (> 0)
 //     extrapolation_tolerance: 0.005  # s, how far outside a buffer a query may fall (>= 0)
 //     max_rotation_warning: 0.1745    # rad, warn when interpolating across more than this (> 0)
 //     buffer_duration: 10.0      # s, history kept per tracked edge (> 0)
+//     future_tolerance: 0.5      # s, samples stamped further ahead of the ROS clock are refused (>= 0)
+//     time_jump_tolerance: 1.0   # s, the ROS clock going back by more clears the tracked buffers (>= 0)
 //
 // The frames form a forest: every frame has at most one parent, every parent is a declared frame (a frames
 // entry or the child of an edge), and no chain of parents loops. Frames are reported in tree order.
@@ -68,6 +79,8 @@
 #include <string>
 #include <vector>
 
+#include "surgnav/core/body_error_model.h"
+#include "surgnav/core/static_edge.h"
 #include "surgnav/core/types.h"
 
 namespace YAML {
@@ -77,8 +90,8 @@ class Node;
 namespace surgnav {
 
 /// Message type a tracked body's topic carries (header.frame_id = tracker frame).
-enum class TrackerMessageType { PoseStamped, TransformStamped, PoseWithCovarianceStamped };
-/// "PoseStamped", "TransformStamped", "PoseWithCovarianceStamped".
+enum class TrackerMessageType { PoseStamped, TransformStamped, PoseWithCovarianceStamped, PoseArray };
+/// "PoseStamped", "TransformStamped", "PoseWithCovarianceStamped", "PoseArray".
 std::string toString(TrackerMessageType type);
 
 /// How a tracked body's pose covariance is obtained.
@@ -105,6 +118,8 @@ struct BodyErrorModelConfig {
   std::vector<Mat3> marker_covariances;
   /// Markers: 3-D RMS FLE per marker as configured (m), sqrt(trace) of the mean marker covariance.
   double fle_rms = 0.0;
+  /// Markers: how the tracker fits the pose (the covariance follows from it).
+  BodyFitType fit = BodyFitType::UnweightedSvd;
 };
 
 struct TrackedBodyConfig {
@@ -112,20 +127,13 @@ struct TrackedBodyConfig {
   std::string parent;  ///< tracker frame
   std::string topic;
   TrackerMessageType message_type = TrackerMessageType::PoseStamped;
+  int index = -1;            ///< PoseArray: the body's position in the array (>= 0)
   std::string frame_id;      ///< expected header.frame_id of the messages (default: parent)
-  double max_age = 0.2;      ///< s; 0 = never stale
+  double max_age = 0.2;      ///< s, > 0
   double unit_scale = 1.0;   ///< message translation units -> metres
+  double max_distance = 10.0;  ///< m: a body farther from the tracker is refused
+  std::string fit_error_topic;  ///< std_msgs/Float64 marker-fit residual (m); empty = none
   BodyErrorModelConfig error_model;
-};
-
-struct StaticEdgeConfig {
-  std::string parent;
-  std::string child;
-  Mat3 rotation = Mat3::Identity();  ///< R_parent_child
-  Vec3 translation = Vec3::Zero();   ///< t_parent_child (m)
-  Mat6 covariance = Mat6::Zero();    ///< message convention (CONVENTIONS.md section 3), parent frame
-  std::optional<Vec6> bounds;        ///< worst-case per component (m, rad)
-  bool placeholder = false;          ///< stands in until a calibration/registration replaces it
 };
 
 enum class WatchMode { OnUpdate, Rate };
@@ -150,6 +158,8 @@ struct InterpolationConfig {
   double extrapolation_tolerance = 0.005;  ///< s
   double max_rotation_warning = 0.17453292519943295;  ///< rad (10 degrees)
   double buffer_duration = 10.0;           ///< s
+  double future_tolerance = 0.5;           ///< s
+  double time_jump_tolerance = 1.0;        ///< s
 };
 
 struct FrameConfig {
@@ -162,9 +172,10 @@ struct SceneConfig {
   /// Every frame, in tree order (each parent before its children), with its resolved parent and kind.
   std::vector<FrameConfig> frames;
   std::vector<TrackedBodyConfig> tracked_bodies;
-  std::vector<StaticEdgeConfig> static_edges;
+  std::vector<StaticEdge> static_edges;  ///< provenance.method "config"
   std::vector<WatchConfig> watches;
   std::string calibration_file;  ///< resolved path ("" = no persistence)
+  bool locked = false;           ///< start write-protected
   double bound_sigmas = 3.0;
   InterpolationConfig interpolation;
   std::string source_name;       ///< where the scene came from (file path or a caller-given name)
@@ -172,8 +183,8 @@ struct SceneConfig {
   const FrameConfig* findFrame(const std::string& name) const;
   const TrackedBodyConfig* findTrackedBody(const std::string& frame) const;
   /// The static edge whose child is `child`, or nullptr.
-  const StaticEdgeConfig* findStaticEdge(const std::string& child) const;
-  StaticEdgeConfig* findStaticEdge(const std::string& child);
+  const StaticEdge* findStaticEdge(const std::string& child) const;
+  StaticEdge* findStaticEdge(const std::string& child);
   const WatchConfig* findWatch(const std::string& name) const;
 };
 

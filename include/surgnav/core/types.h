@@ -13,4 +13,16 @@ using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Mat36 = Eigen::Matrix<double, 3, 6>;
 using Quat = Eigen::Quaterniond;
 
+/// An exact rigid transform T_a_b (p_a = R p_b + t): tracker poses, tool poses, simulated ground truth.
+/// UncertainTransform (uncertain_transform.h) is the same with an error model.
+struct RigidPose {
+  Mat3 R = Mat3::Identity();
+  Vec3 t = Vec3::Zero();  ///< m
+
+  Vec3 operator*(const Vec3& p_b) const { return R * p_b + t; }
+  /// T_a_c = T_a_b * T_b_c
+  RigidPose operator*(const RigidPose& T_b_c) const { return RigidPose{R * T_b_c.R, R * T_b_c.t + t}; }
+  RigidPose inverse() const { return RigidPose{R.transpose(), -(R.transpose() * t)}; }
+};
+
 }  // namespace surgnav

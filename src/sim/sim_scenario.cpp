@@ -1,4 +1,4 @@
-#include "surgnav/core/sim_scenario.h"
+#include "surgnav/sim/sim_scenario.h"
 
 #include <algorithm>
 #include <sstream>
@@ -162,7 +162,7 @@ SimScenario::SimScenario(const SimScenarioConfig& config) : config_(config) {
   // Ground-truth registration: the CT frame in the patient reference.
   T_ref_ct_.R = matrixFromRpy(0.35, -0.25, 1.10);
   T_ref_ct_.t = Vec3(-0.12, 0.09, -0.20);
-  const SimPose T_ct_ref = T_ref_ct_.inverse();
+  const RigidPose T_ct_ref = T_ref_ct_.inverse();
   fiducials_ct_.reserve(c.fiducials_ref.size());
   for (const Vec3& f : c.fiducials_ref) fiducials_ct_.push_back(T_ct_ref * f);
 
@@ -235,10 +235,10 @@ double SimScenario::breathingEnvelope(double t) const {
   return smooth((t - pivot.end) / r);
 }
 
-SimPose SimScenario::patientRefPose(double t) const {
+RigidPose SimScenario::patientRefPose(double t) const {
   const SimScenarioConfig& c = config_;
   const double s = breathingEnvelope(t) * std::sin(kTwoPi * c.breathing_frequency * t);
-  SimPose T = T_tracker_ref0_;
+  RigidPose T = T_tracker_ref0_;
   T.R = T.R * expSO3(c.breathing_rotation * s * breathing_axis_);
   T.t += c.breathing_amplitude * s * breathing_direction_;
   return T;
@@ -251,7 +251,7 @@ Vec3 SimScenario::tracePoint(double s) const {
   return trace_center_ + Vec3(0.005 * std::sin(3.0 * w * sp), 0.04 * std::sin(w * sp), 0.03 * std::sin(2.0 * w * sp));
 }
 
-SimPose SimScenario::pointerPoseInRef(double t) const {
+RigidPose SimScenario::pointerPoseInRef(double t) const {
   const SimScenarioConfig& c = config_;
   t = std::clamp(t, 0.0, total_);
   const SimPhase& p = phases_[phaseIndexAt(t)];
@@ -294,16 +294,16 @@ SimPose SimScenario::pointerPoseInRef(double t) const {
       break;
     }
   }
-  return SimPose{R, tip - R * kPointerTipOffset};
+  return RigidPose{R, tip - R * kPointerTipOffset};
 }
 
-SimPose SimScenario::usProbePoseInRef(double t) const {
+RigidPose SimScenario::usProbePoseInRef(double t) const {
   // Probe on the patient beside the fiducials: marker plane normal (+z) towards the camera (reference +x),
   // sliding +-4 cm along the reference's z (20 s period) and rocking +-15 deg about its y (7 s period).
   const Mat3 R_base = fromColumns(Vec3::UnitY(), Vec3::UnitZ(), Vec3::UnitX());
   const double slide = 0.04 * std::sin(kTwoPi * t / 20.0);
   const double tilt = 15.0 * M_PI / 180.0 * std::sin(kTwoPi * t / 7.0);
-  SimPose T;
+  RigidPose T;
   T.R = expSO3(tilt * Vec3::UnitY()) * R_base;
   T.t = Vec3(-0.03, 0.13, -0.11) + slide * Vec3::UnitZ();
   return T;
@@ -326,7 +326,7 @@ void SimScenario::truth(double t, SimTruth& out) const {
   t = std::clamp(t, 0.0, total_);
   out.time = t;
   out.phase = phaseIndexAt(t);
-  const SimPose T_tracker_ref = patientRefPose(t);
+  const RigidPose T_tracker_ref = patientRefPose(t);
   out.T_patient_ref_pointer = pointerPoseInRef(t);
   out.T_tracker_body[static_cast<int>(SimBody::PatientRef)] = T_tracker_ref;
   out.T_tracker_body[static_cast<int>(SimBody::Pointer)] = T_tracker_ref * out.T_patient_ref_pointer;
@@ -388,12 +388,12 @@ namespace {
 
 /// Arun SVD fit from the centred body points c_k, the body centroid and the sums of the measured points:
 /// H = sum c_k y_k^T (= sum c_k (y_k - y_mean)^T since sum c_k = 0).
-SimPose fitFromSums(const Mat3& H, const Vec3& body_centroid, const Vec3& y_mean) {
+RigidPose fitFromSums(const Mat3& H, const Vec3& body_centroid, const Vec3& y_mean) {
   Eigen::JacobiSVD<Mat3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Mat3 U = svd.matrixU(), V = svd.matrixV();
   Mat3 D = Mat3::Identity();
   if ((V * U.transpose()).determinant() < 0.0) D(2, 2) = -1.0;
-  SimPose T;
+  RigidPose T;
   T.R = V * D * U.transpose();
   T.t = y_mean - T.R * body_centroid;
   return T;
@@ -401,7 +401,7 @@ SimPose fitFromSums(const Mat3& H, const Vec3& body_centroid, const Vec3& y_mean
 
 }  // namespace
 
-SimPose MarkerPoseSimulator::measure(const SimPose& T, std::mt19937& rng) const {
+RigidPose MarkerPoseSimulator::measure(const RigidPose& T, std::mt19937& rng) const {
   std::normal_distribution<double> normal(0.0, 1.0);
   Mat3 H = Mat3::Zero();
   Vec3 sum = Vec3::Zero();
@@ -417,7 +417,7 @@ SimPose MarkerPoseSimulator::measure(const SimPose& T, std::mt19937& rng) const 
   return fitFromSums(H, centroid_, sum / static_cast<double>(markers_.size()));
 }
 
-SimPose MarkerPoseSimulator::fit(const std::vector<Vec3>& body_points, const std::vector<Vec3>& tracker_points) {
+RigidPose MarkerPoseSimulator::fit(const std::vector<Vec3>& body_points, const std::vector<Vec3>& tracker_points) {
   if (body_points.size() != tracker_points.size() || body_points.size() < 3) {
     throw InvalidInputError("marker pose fit: need >= 3 paired points");
   }

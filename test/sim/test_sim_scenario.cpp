@@ -2,6 +2,7 @@
 // model against markerBodyErrorModel.
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include <cmath>
@@ -11,7 +12,7 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/scene_config.h"
-#include "surgnav/core/sim_scenario.h"
+#include "surgnav/sim/sim_scenario.h"
 
 using namespace surgnav;
 using namespace surgnav::sim;
@@ -24,6 +25,17 @@ std::vector<double> sampleTimes(double a, double b, double dt) {
   std::vector<double> ts;
   for (double t = a; t < b; t += dt) ts.push_back(t);
   return ts;
+}
+
+// |L^-1 S L^-T - I| / sqrt(6) for C = L L^T: how far an empirical covariance S is from the model C.
+double whitenedError(const Mat6& S, const Mat6& C) {
+  const Eigen::LLT<Mat6> llt(C);
+  const Mat6 Li = llt.matrixL().solve(Mat6::Identity());
+  return (Li * S * Li.transpose() - Mat6::Identity()).norm() / std::sqrt(6.0);
+}
+
+double tipRms(const Mat3& R, const Vec3& t, const BodyErrorModel& m, const Vec3& tip) {
+  return std::sqrt(bodyPoseWithCovariance(R, t, m).transformPoint(tip, Mat3::Zero()).covariance.trace());
 }
 
 }  // namespace
@@ -94,7 +106,7 @@ TEST(SimScenario, FiducialRestsAreExactAndStill) {
   const SimScenario sc;
   for (int k = 0; k < static_cast<int>(sc.fiducialsRef().size()); ++k) {
     const SimPhase& f = sc.findPhase(SimPhaseKind::Fiducial, k);
-    const SimPose first = sc.pointerPoseInRef(f.start);
+    const RigidPose first = sc.pointerPoseInRef(f.start);
     for (double t : sampleTimes(f.start, f.end, 1.0 / 60.0)) {
       const SimTruth g = sc.truth(t);
       EXPECT_LT((g.tip_ref - sc.fiducialsRef()[k]).norm(), 1e-12) << "fiducial " << k << " t " << t;
@@ -109,7 +121,7 @@ TEST(SimScenario, FiducialRestsAreExactAndStill) {
 
 TEST(SimScenario, GroundTruthRegistrationIsConsistent) {
   const SimScenario sc;
-  const SimPose& T = sc.T_patient_ref_ct();
+  const RigidPose& T = sc.T_patient_ref_ct();
   EXPECT_GT(logSO3(T.R).norm(), 0.5);  // non-trivial
   EXPECT_GT(T.t.norm(), 0.1);
   ASSERT_EQ(sc.fiducialsCt().size(), sc.fiducialsRef().size());
@@ -126,7 +138,7 @@ TEST(SimScenario, GroundTruthRegistrationIsConsistent) {
   EXPECT_GT(std::sqrt(eig.eigenvalues()(0)), 0.01);
   EXPECT_GT(std::sqrt(eig.eigenvalues()(2)), 0.03);
   // A fit of the fiducials recovers the transform.
-  const SimPose fitted = MarkerPoseSimulator::fit(sc.fiducialsCt(), sc.fiducialsRef());
+  const RigidPose fitted = MarkerPoseSimulator::fit(sc.fiducialsCt(), sc.fiducialsRef());
   EXPECT_LT((fitted.R - T.R).norm(), 1e-12);
   EXPECT_LT((fitted.t - T.t).norm(), 1e-12);
 }
@@ -243,14 +255,14 @@ TEST(SimScenario, RejectsBadConfig) {
 namespace {
 
 /// Empirical covariance of eta = [alpha; eps] (T_true = T_est dT(eta), body frame) over n noisy fits.
-Mat6 empiricalCovariance(const MarkerPoseSimulator& sim, const SimPose& T_true, int n, std::mt19937& rng,
+Mat6 empiricalCovariance(const MarkerPoseSimulator& sim, const RigidPose& T_true, int n, std::mt19937& rng,
                          Vec6* mean_out = nullptr) {
   Mat6 S = Mat6::Zero();
   Vec6 mean = Vec6::Zero();
   std::vector<Vec6> etas;
   etas.reserve(n);
   for (int i = 0; i < n; ++i) {
-    const SimPose T_est = sim.measure(T_true, rng);
+    const RigidPose T_est = sim.measure(T_true, rng);
     Vec6 eta;
     eta.head<3>() = logSO3(T_est.R.transpose() * T_true.R);
     eta.tail<3>() = T_est.R.transpose() * (T_true.t - T_est.t);
@@ -302,19 +314,51 @@ TEST(SimMarkerNoise, FittedPoseCovarianceMatchesBodyErrorModel) {
 TEST(SimMarkerNoise, DeterministicForSeedAndExactWithoutNoise) {
   const std::vector<Vec3> markers{Vec3(0, 0, 0), Vec3(0, 0, 0.05), Vec3(0, 0.025, 0.1), Vec3(0, -0.025, 0.135)};
   const SimScenario sc;
-  const SimPose T = sc.truth(30.0).pose(SimBody::Pointer);
+  const RigidPose T = sc.truth(30.0).pose(SimBody::Pointer);
   const MarkerPoseSimulator sim(markers, 0.25e-3);
   std::mt19937 a(42), b(42);
   for (int i = 0; i < 10; ++i) {
-    const SimPose pa = sim.measure(T, a), pb = sim.measure(T, b);
+    const RigidPose pa = sim.measure(T, a), pb = sim.measure(T, b);
     EXPECT_EQ(pa.t, pb.t);
     EXPECT_EQ(pa.R, pb.R);
     EXPECT_GT((pa.t - T.t).norm(), 0.0);
     EXPECT_LT((pa.t - T.t).norm(), 3e-3);
   }
   const MarkerPoseSimulator exact(markers, 0.0);
-  const SimPose p = exact.measure(T, a);
+  const RigidPose p = exact.measure(T, a);
   EXPECT_LT((p.t - T.t).norm(), 1e-12);
   EXPECT_LT((p.R - T.R).norm(), 1e-12);
   EXPECT_THROW(MarkerPoseSimulator({Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(0, 0, 2)}, 1e-3), DegenerateInputError);
+}
+
+TEST(SimScenario, MarkerSimulatorFitMatchesTheDefaultBodyModel) {
+  // The simulated tracker (MarkerPoseSimulator, unweighted SVD) with the anisotropic pointer FLE: its pose
+  // error is the default (SVD sandwich) model's, not the ML one's.
+  const std::vector<Vec3> b = {Vec3(0, 0, 0), Vec3(0, 0, 0.05), Vec3(0, 0.025, 0.1), Vec3(0, -0.025, 0.135)};
+  const Vec3 sd(0.1e-3, 0.1e-3, 0.3e-3), tip(0, 0, -0.16);
+  const std::vector<Mat3> C(b.size(), Mat3(sd.cwiseAbs2().asDiagonal()));
+  const MarkerPoseSimulator simulator(b, C);
+  const RigidPose T{rodrigues(Vec3::UnitY(), 71.0 * M_PI / 180) * rodrigues(Vec3::UnitZ(), 19.0 * M_PI / 180),
+                       Vec3(0.05, -0.02, -1.1)};
+  std::mt19937 rng(24);
+  const int K = 20000;
+  Mat6 S = Mat6::Zero();
+  double ss = 0;
+  for (int k = 0; k < K; ++k) {
+    const RigidPose Te = simulator.measure(T, rng);
+    Vec6 eta;
+    eta << logSO3(Te.R.transpose() * T.R), Te.R.transpose() * (T.t - Te.t);
+    S += eta * eta.transpose();
+    ss += (Te * tip - T * tip).squaredNorm();
+  }
+  S /= K;
+  const BodyErrorModel svd = markerBodyErrorModel(b, C, T.R);
+  const BodyErrorModel ml = markerBodyErrorModel(b, C, T.R, BodyFitType::MaximumLikelihood);
+  const double rms_sim = std::sqrt(ss / K), rms_svd = tipRms(T.R, T.t, svd, tip), rms_ml = tipRms(T.R, T.t, ml, tip);
+  std::printf("[ MC BODY] simulator: tip RMS simulated %.4f mm, default model %.4f mm, ML model %.4f mm; whitened "
+              "|dC| default %.4f, ML %.4f\n", rms_sim * 1e3, rms_svd * 1e3, rms_ml * 1e3,
+              whitenedError(S, svd.covariance), whitenedError(S, ml.covariance));
+  EXPECT_NEAR(rms_svd / rms_sim, 1.0, 0.03);
+  EXPECT_LT(whitenedError(S, svd.covariance), 0.04);
+  EXPECT_GT(whitenedError(S, ml.covariance), 0.15);
 }

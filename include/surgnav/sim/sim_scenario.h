@@ -50,15 +50,6 @@ namespace surgnav::sim {
 /// Pointer tip in the pointer frame (m): the default scene's nominal pointer -> pointer_tip edge.
 inline const Vec3 kPointerTipOffset{0.0, 0.0, -0.16};
 
-/// A rigid transform T_a_b (p_a = R p_b + t), exact.
-struct SimPose {
-  Mat3 R = Mat3::Identity();
-  Vec3 t = Vec3::Zero();  ///< m
-
-  Vec3 operator*(const Vec3& p) const { return R * p + t; }
-  SimPose operator*(const SimPose& o) const { return SimPose{R * o.R, R * o.t + t}; }
-  SimPose inverse() const { return SimPose{R.transpose(), -(R.transpose() * t)}; }
-};
 
 /// The bodies the scenario scripts; their frame names are those of the default scene.
 enum class SimBody { PatientRef = 0, Pointer = 1, UsProbe = 2 };
@@ -124,15 +115,15 @@ struct SimScenarioConfig {
 /// Ground truth at one instant.
 struct SimTruth {
   double time = 0.0;  ///< scenario time (s), in [0, totalDuration())
-  std::array<SimPose, kSimBodyCount> T_tracker_body;  ///< true T_tracker_<body>, index = SimBody
+  std::array<RigidPose, kSimBodyCount> T_tracker_body;  ///< true T_tracker_<body>, index = SimBody
   std::array<bool, kSimBodyCount> visible{{true, true, true}};
-  SimPose T_patient_ref_pointer;  ///< true pointer pose in patient_ref
+  RigidPose T_patient_ref_pointer;  ///< true pointer pose in patient_ref
   Vec3 tip_tracker = Vec3::Zero();  ///< true pointer tip (m), tracker frame
   Vec3 tip_ref = Vec3::Zero();      ///< patient_ref frame
   Vec3 tip_ct = Vec3::Zero();       ///< ct frame
   int phase = 0;                    ///< index into SimScenario::phases()
 
-  const SimPose& pose(SimBody b) const { return T_tracker_body[static_cast<int>(b)]; }
+  const RigidPose& pose(SimBody b) const { return T_tracker_body[static_cast<int>(b)]; }
   bool isVisible(SimBody b) const { return visible[static_cast<int>(b)]; }
 };
 
@@ -155,14 +146,14 @@ class SimScenario {
   /// As truth(), filling `out` (no allocation).
   void truth(double t, SimTruth& out) const;
 
-  SimPose patientRefPose(double t) const;       ///< T_tracker_patient_ref
-  SimPose pointerPoseInRef(double t) const;     ///< T_patient_ref_pointer
-  SimPose usProbePoseInRef(double t) const;     ///< T_patient_ref_us_probe
+  RigidPose patientRefPose(double t) const;       ///< T_tracker_patient_ref
+  RigidPose pointerPoseInRef(double t) const;     ///< T_patient_ref_pointer
+  RigidPose usProbePoseInRef(double t) const;     ///< T_patient_ref_us_probe
   bool visible(SimBody body, double t) const;
   const std::vector<SimOcclusion>& occlusions() const { return occlusions_; }
 
   /// Ground-truth registration: T_patient_ref_ct (the pose of the CT frame in the patient reference).
-  const SimPose& T_patient_ref_ct() const { return T_ref_ct_; }
+  const RigidPose& T_patient_ref_ct() const { return T_ref_ct_; }
   const std::vector<Vec3>& fiducialsRef() const { return config_.fiducials_ref; }
   /// fiducials_ct[k] = T_patient_ref_ct^-1 * fiducials_ref[k] (m, ct frame).
   const std::vector<Vec3>& fiducialsCt() const { return fiducials_ct_; }
@@ -179,8 +170,8 @@ class SimScenario {
   double total_ = 0.0;
   std::vector<SimPhase> phases_;
   std::vector<SimOcclusion> occlusions_;
-  SimPose T_tracker_ref0_;
-  SimPose T_ref_ct_;
+  RigidPose T_tracker_ref0_;
+  RigidPose T_ref_ct_;
   std::vector<Vec3> fiducials_ct_;
   Mat3 R_pointer_neutral_ = Mat3::Identity();
   Vec3 breathing_direction_ = Vec3::UnitY();  ///< tracker frame
@@ -199,9 +190,9 @@ class MarkerPoseSimulator {
   MarkerPoseSimulator(const std::vector<Vec3>& markers_body, const std::vector<Mat3>& marker_covariances_tracker);
 
   /// The fitted pose from noisy markers of a body at the true pose T_tracker_body.
-  SimPose measure(const SimPose& T_tracker_body, std::mt19937& rng) const;
+  RigidPose measure(const RigidPose& T_tracker_body, std::mt19937& rng) const;
   /// Paired-point least squares fit T with y_k ~ T b_k (Arun SVD, reflection-guarded) of the given points.
-  static SimPose fit(const std::vector<Vec3>& body_points, const std::vector<Vec3>& tracker_points);
+  static RigidPose fit(const std::vector<Vec3>& body_points, const std::vector<Vec3>& tracker_points);
 
   const std::vector<Vec3>& markers() const { return markers_; }
 

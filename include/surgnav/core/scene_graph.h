@@ -1,0 +1,22 @@
+// The frame graph a scene describes (the scene -> graph builder): every frame, the tracked edges with their time
+// rules and fixed error model, the static edges and the placeholders. Stored calibrations are applied on top by
+// calibration_store.h, kinematic chains by kinematic_edges.h.
+#pragma once
+
+#include <memory>
+
+#include "surgnav/core/frame_graph.h"
+#include "surgnav/core/scene_config.h"
+
+namespace surgnav {
+
+/// The graph settings of a scene. external_clock: the graph clock follows setCurrentTime only (the node).
+FrameGraphConfig frameGraphConfig(const SceneConfig& scene, bool external_clock);
+
+/// The tracked edge of a body: the scene's time rules, max_age, bound_sigmas and (fixed model) covariance.
+TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyConfig& body);
+
+/// Builds the graph of a validated scene. Throws what FrameGraph throws (never for a validated scene).
+std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock = true);
+
+}  // namespace surgnav

@@ -1,0 +1,355 @@
+#include "surgnav/core/calibration_store.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <sstream>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/frame_name.h"
+#include "surgnav/core/rotation.h"
+
+namespace surgnav {
+
+namespace {
+
+std::string jsonString(const std::string& s) {
+  std::string out = "\"";
+  for (const char ch : s) {
+    const unsigned char c = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (c < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof(buf), "\\u%04x", c);
+      out += buf;
+    } else {
+      out += ch;
+    }
+  }
+  return out + "\"";
+}
+
+std::string jsonNumbers(const double* v, int n) {
+  std::ostringstream o;
+  o.precision(17);
+  o << "[";
+  for (int i = 0; i < n; ++i) o << (i ? ", " : "") << v[i];
+  o << "]";
+  return o.str();
+}
+
+std::string jsonEdge(const StaticEdge* e) {
+  if (!e) return "null";
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e->rotation));
+  const Vec6 sigma = e->covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+  return "{\"parent\": " + jsonString(e->parent) + ", \"child\": " + jsonString(e->child) +
+         ", \"translation\": " + jsonNumbers(e->translation.data(), 3) + ", \"rotation_xyzw\": " +
+         jsonNumbers(q.data(), 4) + ", \"sigmas\": " + jsonNumbers(sigma.data(), 6) +
+         ", \"method\": " + jsonString(e->provenance.method) + ", \"date\": " + jsonString(e->provenance.date) + "}";
+}
+
+/// Appends one line with O_APPEND (atomic for a line this size) and fsyncs it.
+bool appendLine(const std::string& path, const std::string& line, std::string& error) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    error = std::strerror(errno);
+    return false;
+  }
+  const std::string text = line + "\n";
+  std::size_t done = 0;
+  bool ok = true;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd, text.data() + done, text.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      error = std::strerror(errno);
+      ok = false;
+      break;
+    }
+    done += static_cast<std::size_t>(n);
+  }
+  if (ok && ::fsync(fd) != 0) {
+    error = std::strerror(errno);
+    ok = false;
+  }
+  ::close(fd);
+  return ok;
+}
+
+}  // namespace
+
+CalibrationStore::CalibrationStore(FrameGraph& graph, const SceneConfig& scene, std::string path, Saver saver)
+    : graph_(graph), scene_(scene), path_(std::move(path)), saver_(std::move(saver)), locked_(scene.locked) {
+  if (!saver_) saver_ = [](const std::string& p, const CalibrationData& d) { return saveCalibrationFile(p, d); };
+  for (const FrameConfig& f : scene_.frames) durable_.insert(f.name);
+}
+
+void CalibrationStore::setChangeCallback(ChangeCallback callback) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  on_change_ = std::move(callback);
+}
+
+std::vector<std::string> CalibrationStore::load() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::vector<std::string> log;
+  if (path_.empty()) return log;
+  load_result_ = loadCalibrationWithFallback(path_);
+  data_ = load_result_.data;
+  // Dependency order: an entry whose parent is the child of a later entry waits for it (repeat until no progress).
+  std::vector<const StaticEdge*> pending;
+  for (const StaticEdge& e : data_.entries) pending.push_back(&e);
+  std::map<const StaticEdge*, std::string> reasons;
+  for (bool progress = true; progress && !pending.empty();) {
+    progress = false;
+    for (auto it = pending.begin(); it != pending.end();) {
+      const StaticEdge& e = **it;
+      try {
+        validateLocked(e, true, false);  // the lock protects against writers, not against the start-up
+        const bool existed = liveEdgeLocked(e.child).has_value();
+        applyLocked(e);
+        persisted_[e.child] = true;
+        durable_.insert(e.child);
+        std::ostringstream line;
+        line << e.child << " <- " << e.parent << ": " << (existed ? "replaces the scene edge" : "new static frame")
+             << " (" << e.provenance.method << ", " << e.provenance.date << ", " << e.provenance.samples
+             << " samples, residual " << e.provenance.residual << " m)";
+        log.push_back(line.str());
+        it = pending.erase(it);
+        progress = true;
+      } catch (const Error& ex) {
+        reasons[&e] = ex.what();
+        ++it;
+      }
+    }
+  }
+  for (const StaticEdge* e : pending) {
+    skipped_.push_back(SkippedEntry{*e, reasons[e]});
+    log.push_back("SKIPPED stored entry " + e->name() + " (it does not fit the scene; the file is kept as it is): " +
+                  reasons[e]);
+  }
+  if (!data_.entries.empty()) announceLocked();
+  return log;
+}
+
+std::optional<StaticEdge> CalibrationStore::liveEdgeLocked(const std::string& child) const {
+  for (const StaticEdge& e : graph_.staticEdges())
+    if (e.child == child) return e;
+  return std::nullopt;
+}
+
+void CalibrationStore::validateLocked(const StaticEdge& edge, bool store, bool check_lock) const {
+  const std::string what = "edge " + edge.name();
+  checkFrameName(edge.parent, "parent_frame");
+  checkFrameName(edge.child, "child_frame");
+  if (edge.parent == edge.child) throw TreeStructureError(what + ": a frame cannot be its own parent");
+  if (edge.placeholder) throw InvalidInputError(what + ": a placeholder cannot be written");
+  try {
+    (void)UncertainTransform::fromMessage(edge.rotation, edge.translation, edge.covariance, edge.bounds);
+  } catch (const InvalidInputError& e) {
+    throw InvalidInputError(what + ": " + e.what());
+  }
+  if (check_lock && locked_) {
+    throw ConfigError(what + ": refused, the node is locked (write-protected; ~lock with data: false unlocks it)");
+  }
+  if (!graph_.hasFrame(edge.parent)) {
+    throw UnknownFrameError(what + ": unknown parent frame '" + edge.parent + "' (the parent of a new edge must exist)");
+  }
+  if (graph_.hasFrame(edge.child)) {
+    const EdgeKind kind = graph_.edgeKind(edge.child);
+    if (kind == EdgeKind::Tracked) {
+      throw TreeStructureError(what + ": '" + edge.child + "' is a tracked body: its edge belongs to the tracker");
+    }
+    if (kind == EdgeKind::Joint) {
+      throw TreeStructureError(what + ": '" + edge.child + "' is a link of a robot: its edge belongs to the robot's joint");
+    }
+    const FrameConfig* declared = scene_.findFrame(edge.child);
+    if (kind == EdgeKind::None && declared && declared->kind == FrameConfig::Kind::Root) {
+      throw TreeStructureError(what + ": '" + edge.child + "' is a root of the scene: it gets no parent (declare the "
+                               "edge in the scene, as a placeholder, to register it at run time)");
+    }
+    if (kind == EdgeKind::Static || kind == EdgeKind::Placeholder) {
+      const std::string current = graph_.parentOf(edge.child);
+      if (current != edge.parent) {
+        throw TreeStructureError(what + " would give '" + edge.child + "' a second parent (it already has '" + current +
+                                 "'" + (kind == EdgeKind::Placeholder ? ", as a placeholder" : "") +
+                                 "); an edge is replaced only under its own parent");
+      }
+    }
+    // A loop: the parent is the child or one of its descendants.
+    for (std::string a = edge.parent; !a.empty(); a = graph_.parentOf(a)) {
+      if (a == edge.child) {
+        throw TreeStructureError(what + " would close a loop: '" + edge.child + "' is an ancestor of '" +
+                                 edge.parent + "'");
+      }
+    }
+  }
+  if (store) {
+    if (path_.empty()) {
+      throw ConfigError(what + ": no calibration file is configured (calibration_file none or empty): nothing can be "
+                        "persisted; call with store: false to apply the edge until the node restarts");
+    }
+    if (!durable_.count(edge.parent)) {
+      throw TreeStructureError(what + ": the parent '" + edge.parent + "' exists only until the node restarts (it "
+                               "was set with store: false); store that edge first");
+    }
+  }
+}
+
+void CalibrationStore::applyLocked(const StaticEdge& edge) {
+  StaticEdge e = edge;
+  e.placeholder = false;
+  const EdgeKind kind = graph_.hasFrame(e.child) ? graph_.edgeKind(e.child) : EdgeKind::None;
+  if (kind == EdgeKind::Static || kind == EdgeKind::Placeholder) {
+    graph_.replaceStatic(e);
+  } else {
+    graph_.addStatic(e);
+  }
+}
+
+void CalibrationStore::announceLocked() {
+  if (!on_change_) return;
+  std::vector<StaticEdge> edges;
+  for (StaticEdge& e : graph_.staticEdges())
+    if (!e.placeholder) edges.push_back(std::move(e));
+  on_change_(edges);
+}
+
+void CalibrationStore::auditLocked(const std::string& service, const std::string& caller, const StaticEdge* old_edge,
+                                   const StaticEdge* new_edge, bool store, bool accepted, const std::string& message) {
+  if (path_.empty()) return;
+  const std::string line = "{\"time\": " + jsonString(isoTimestampUtc()) + ", \"caller\": " + jsonString(caller) +
+                           ", \"service\": " + jsonString(service) +
+                           ", \"edge\": " + (new_edge ? jsonString(new_edge->parent + " -> " + new_edge->child) : "null") +
+                           ", \"old\": " + jsonEdge(old_edge) + ", \"new\": " + jsonEdge(new_edge) +
+                           ", \"store\": " + (store ? "true" : "false") + ", \"result\": " +
+                           jsonString(accepted ? "accepted" : "refused") + ", \"message\": " + jsonString(message) + "}";
+  std::string error;
+  if (!appendLine(auditPath(), line, error)) ++audit_errors_;
+}
+
+WriteResult CalibrationStore::write(const WriteRequest& request) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  WriteResult result;
+  const StaticEdge& edge = request.edge;
+  const std::optional<StaticEdge> old = liveEdgeLocked(edge.child);
+  const std::uint64_t audit_errors_before = audit_errors_;
+  auto finish = [&](bool accepted, const std::string& message) {
+    result.accepted = accepted;
+    result.message = message;
+    auditLocked(request.service, request.caller, old ? &*old : nullptr, &edge, request.store, accepted, message);
+    if (audit_errors_ != audit_errors_before) {
+      result.message += "; WARNING: the audit line could not be written to '" + auditPath() + "'";
+    }
+    return result;
+  };
+  try {
+    validateLocked(edge, request.store, true);
+  } catch (const Error& e) {
+    return finish(false, e.what());
+  }
+  CalibrationData before = data_;
+  std::string note;
+  if (request.store) {
+    CalibrationData candidate = data_;
+    StaticEdge stored = edge;
+    stored.placeholder = false;
+    candidate.upsert(stored);
+    try {
+      const CalibrationSaveResult saved = saver_(path_, candidate);
+      note = "; saved " + std::to_string(candidate.entries.size()) + " calibration(s) to '" + path_ + "'";
+      if (saved.previous_corrupt) {
+        note += " (the previous file was corrupt and was moved to '" + saved.corrupt_path + "')";
+      }
+    } catch (const std::exception& e) {
+      return finish(false, "edge " + edge.name() + " NOT applied: the calibration file could not be saved (" +
+                               e.what() + "); nothing changed");
+    }
+    data_ = std::move(candidate);
+    for (auto it = skipped_.begin(); it != skipped_.end();) it = it->edge.child == edge.child ? skipped_.erase(it) : it + 1;
+  }
+  try {
+    applyLocked(edge);
+  } catch (const std::exception& e) {
+    std::string restore;
+    if (request.store) {
+      try {
+        saver_(path_, before);
+        data_ = before;
+      } catch (const std::exception& e2) {
+        restore = "; restoring the previous calibration file failed too: " + std::string(e2.what());
+      }
+    }
+    return finish(false, "edge " + edge.name() + " refused by the frame graph: " + e.what() + restore);
+  }
+  persisted_[edge.child] = request.store;
+  if (request.store) durable_.insert(edge.child);
+  result.created = !old.has_value();
+  result.persisted = request.store;
+  announceLocked();
+  return finish(true, "edge " + edge.name() + " " + (old ? "replaced" : "created") +
+                          (request.store ? note : " (not persisted: lost when the node restarts)"));
+}
+
+std::string CalibrationStore::setLocked(bool locked, const std::string& caller) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const bool was = locked_;
+  locked_ = locked;
+  const std::string message = std::string(locked ? "locked" : "unlocked") +
+                              (was == locked ? " (unchanged)" : "") +
+                              (locked ? ": every service that changes the graph or the calibration file refuses"
+                                      : ": writes are accepted");
+  auditLocked("lock", caller, nullptr, nullptr, false, true, message);
+  return message;
+}
+
+bool CalibrationStore::locked() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return locked_;
+}
+
+std::string CalibrationStore::saveNow(const std::string& caller) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (path_.empty()) throw ConfigError("no calibration file configured: nothing can be persisted");
+  if (locked_) {
+    auditLocked("save_calibration", caller, nullptr, nullptr, true, false, "locked");
+    throw ConfigError("save_calibration refused: the node is locked (write-protected)");
+  }
+  const CalibrationSaveResult r = saver_(path_, data_);
+  std::string note = "saved " + std::to_string(data_.entries.size()) + " calibration(s) to '" + path_ + "'";
+  if (r.previous_corrupt) note += " (the previous file was corrupt and was moved to '" + r.corrupt_path + "')";
+  auditLocked("save_calibration", caller, nullptr, nullptr, true, true, note);
+  return note;
+}
+
+std::vector<SkippedEntry> CalibrationStore::skipped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return skipped_;
+}
+
+EdgeRecord CalibrationStore::record(const std::string& child) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  EdgeRecord r;
+  if (const StaticEdge* e = data_.find(child)) {
+    r.stored = true;
+    r.stored_provenance = e->provenance;
+  }
+  const auto it = persisted_.find(child);
+  r.persisted = it != persisted_.end() && it->second;
+  return r;
+}
+
+std::uint64_t CalibrationStore::auditErrors() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return audit_errors_;
+}
+
+CalibrationData CalibrationStore::stored() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return data_;
+}
+
+}  // namespace surgnav
