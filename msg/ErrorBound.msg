@@ -1,19 +1,20 @@
 # Error bound of one configured watch: a point fixed in the source frame (a tool tip, a target), seen in the
 # target frame through the chain T_target_source. Published on ~error_bounds, one message per watch update.
 #
-# Units: metres, radians, seconds (REP 103). Covariances follow CONVENTIONS.md section 3: pose covariance is
+# Units: metres, radians, seconds (REP 103). Covariances follow doc/conventions.md section 3: pose covariance is
 # row-major over [dx, dy, dz, drx, dry, drz] (ROS PoseWithCovariance order), the true pose being t* = t + dt,
 # R* = Exp(dtheta) R, with dt and dtheta expressed in the TARGET frame (header.frame_id).
-# Figures follow CONVENTIONS.md section 4. When valid is false, the numbers are not meaningful (they are
+# Figures follow doc/conventions.md section 4. When valid is false, the numbers are not meaningful (they are
 # left at 0) and status/message say why; an invalid chain is never marked valid.
 
 # Status codes (the value of `status`).
 string STATUS_OK=OK
 # A tracked edge on the chain is older than its max_age (message names the frame and its age).
 string STATUS_STALE=STALE
-# The tracker reported a body on the chain as missing (no data, or NaN) since its last valid sample.
+# The tracker reported a body on the chain as missing (stamp 0, or NaN) since its last valid sample, or a
+# joint of a robot on the chain is absent or NaN in its JointState.
 string STATUS_MISSING=MISSING
-# A tracked edge on the chain has not received any sample yet.
+# A tracked or joint edge on the chain has not received any sample yet.
 string STATUS_NO_DATA=NO_DATA
 # The requested time is outside a tracked edge's buffered range (no guessing).
 string STATUS_EXTRAPOLATION=EXTRAPOLATION
@@ -21,14 +22,16 @@ string STATUS_EXTRAPOLATION=EXTRAPOLATION
 string STATUS_NOT_CONNECTED=NOT_CONNECTED
 # A frame of the watch is not known to the node.
 string STATUS_UNKNOWN_FRAME=UNKNOWN_FRAME
-# The chain passes a static edge that is still a configuration placeholder (e.g. ct before registration);
-# the figures are computed with the placeholder's covariance but valid is false.
+# The chain passes a static edge that is still a configuration placeholder (e.g. ct before registration).
 string STATUS_UNCALIBRATED=UNCALIBRATED
-# Any other failure (message has the details).
+# A consistency check that guards this watch fails (~consistency: a bumped reference, a wrong registration).
+string STATUS_INCONSISTENT=INCONSISTENT
+# Any other failure (message has the details): a bad query, or figures that came out non-finite.
 string STATUS_ERROR=ERROR
 
 # frame_id = target_frame; stamp = time of the pose (the data time of the chain, the message stamp of the
-# tracker samples used, never the receive time).
+# tracker samples used, never the receive time). When not valid: the time the chain was judged at (the node's
+# clock). Per watch, stamps never decrease.
 std_msgs/Header header
 # Watch name as configured in the scene (also the ~<name>/pose topic).
 string name
@@ -45,7 +48,7 @@ float64[9] point_covariance
 # T_target_source (translation m, rotation unit quaternion x y z w); the pose of source in target.
 geometry_msgs/Transform transform
 # 6x6 covariance of `transform`, row-major over [dx, dy, dz, drx, dry, drz] in the target frame
-# (m^2, m*rad, rad^2), CONVENTIONS.md section 3.
+# (m^2, m*rad, rad^2), doc/conventions.md section 3.
 float64[36] pose_covariance
 # Expected RMS position error of the point, sqrt(trace point_covariance) (m); the literature's TRE.
 float64 rms
@@ -53,7 +56,7 @@ float64 rms
 # sqrt(chi2inv(confidence, 3) * lambda_max(point_covariance)).
 float64 bound
 # Linearised worst-case position error (m) under the per-edge bounded-error model, ||c||_2 with
-# c_j = sum_i |J_ji| b_i (CONVENTIONS.md section 4; b_i = k sigma_i where an edge gives no explicit bound).
+# c_j = sum_i |J_ji| b_i (doc/conventions.md section 4; b_i = k sigma_i where an edge gives no explicit bound).
 float64 worst_case
 # Confidence used for `bound` and `rotation_bound`, in (0, 1) (the watch's configured value, default 0.95).
 float64 confidence

@@ -5,12 +5,14 @@ string KIND_ROOT=root
 string KIND_TRACKED=tracked
 # Pose of the frame in its parent is a static edge (scene configuration, calibration or registration).
 string KIND_STATIC=static
+# Pose of the frame in its parent is a robot joint, driven by sensor_msgs/JointState (a kinematic chain).
+string KIND_JOINT=joint
 
 # Frame name (lower_snake ROS frame id, no leading slash).
 string name
 # Parent frame name; empty for a root frame.
 string parent
-# One of KIND_ROOT, KIND_TRACKED, KIND_STATIC.
+# One of KIND_ROOT, KIND_TRACKED, KIND_STATIC, KIND_JOINT.
 string kind
 # Tracked frames: the tracker topic that feeds the edge; empty otherwise.
 string topic

@@ -11,9 +11,7 @@ int main(int argc, char** argv) {
   try {
     surgnav::NavigationNode node{nh, pnh};
     node.initialize();
-    ros::AsyncSpinner spinner(4);  // tracker input keeps flowing while a service waits or saves
-    spinner.start();
-    ros::waitForShutdown();
+    node.spin();  // tracker input, services and long services on their own queues (navigation_node.h)
   } catch (const std::exception& e) {
     ROS_FATAL_STREAM("surgnav: " << e.what());
     return 1;

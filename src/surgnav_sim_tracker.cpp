@@ -19,7 +19,10 @@
 //   start_delay (s of wall time before the first sample; default 0),
 //   noise (bool, default true), occlusions (bool, default true),
 //   hold_breath_during_pivot (bool, default true), breathing_amplitude (m, default 0.0015),
-//   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration).
+//   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration),
+//   lost_report ("none": an occluded body publishes nothing (default); "nan": a NaN pose, as polaris-style drivers
+//       do; "stamp_zero": the last pose with header.stamp 0, as the cisst/CRTK bridges do).
+// Bodies of message_type PoseArray share one array per topic (each at its index; NaN where a body is occluded).
 // Topics (private namespace ~ = /<node name>/):
 //   ~ground_truth/<frame> (PoseStamped, per sample, also while occluded): true pose of patient_ref, pointer,
 //       us_probe in the tracker frame, same stamp as the measurement;
@@ -36,6 +39,7 @@
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <map>
 #include <memory>
 #include <optional>
 #include <random>
@@ -56,6 +60,7 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/scene_config.h"
+#include "surgnav/ros/conversions.h"
 #include "surgnav/sim/sim_scenario.h"
 #include "surgnav/core/uncertain_transform.h"
 
@@ -63,28 +68,6 @@ using namespace surgnav;
 using namespace surgnav::sim;
 
 namespace {
-
-void setPose(geometry_msgs::Pose& pose, const Mat3& R, const Vec3& t) {
-  pose.position.x = t.x();
-  pose.position.y = t.y();
-  pose.position.z = t.z();
-  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(R));
-  pose.orientation.x = q(0);
-  pose.orientation.y = q(1);
-  pose.orientation.z = q(2);
-  pose.orientation.w = q(3);
-}
-
-void setTransform(geometry_msgs::Transform& tf, const Mat3& R, const Vec3& t) {
-  tf.translation.x = t.x();
-  tf.translation.y = t.y();
-  tf.translation.z = t.z();
-  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(R));
-  tf.rotation.x = q(0);
-  tf.rotation.y = q(1);
-  tf.rotation.z = q(2);
-  tf.rotation.w = q(3);
-}
 
 /// A square root L (L L^T = C) of a PSD matrix, robust for semi-definite ones.
 Mat6 psdSqrt(const Mat6& C) {
@@ -109,7 +92,21 @@ struct BodyOutput {
   geometry_msgs::TransformStamped transform_msg;
   geometry_msgs::PoseWithCovarianceStamped pwc_msg;
   geometry_msgs::PoseStamped truth_msg;
+  struct ArrayOutput* array = nullptr;  // PoseArray bodies: the shared message of their topic
 };
+
+/// One PoseArray topic shared by several bodies (polaris-style drivers).
+struct ArrayOutput {
+  ros::Publisher pub;
+  geometry_msgs::PoseArray msg;
+};
+
+geometry_msgs::Pose nanPose() {
+  geometry_msgs::Pose p;
+  p.position.x = p.position.y = p.position.z = std::nan("");
+  p.orientation.x = p.orientation.y = p.orientation.z = p.orientation.w = std::nan("");
+  return p;
+}
 
 template <typename T>
 T param(ros::NodeHandle& nh, const std::string& name, const T& def) {
@@ -148,8 +145,13 @@ int main(int argc, char** argv) {
     if (!occlusions) sc_config.occlusion_count = {{0, 0, 0}};
     const SimScenario scenario(sc_config);
 
+    const std::string lost_report = param<std::string>(pnh, "lost_report", "none");
+    if (lost_report != "none" && lost_report != "nan" && lost_report != "stamp_zero") {
+      throw InvalidInputError("~lost_report must be none, nan or stamp_zero, got '" + lost_report + "'");
+    }
     const SceneConfig scene = loadSceneConfigFile(scene_path);
     std::vector<std::unique_ptr<BodyOutput>> bodies;
+    std::map<std::string, std::unique_ptr<ArrayOutput>> arrays;
     for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
       SimBody b;
       if (!bodyFromFrameName(tb.frame, b)) {
@@ -171,6 +173,17 @@ int main(int argc, char** argv) {
         case TrackerMessageType::PoseWithCovarianceStamped:
           out->pub = nh.advertise<geometry_msgs::PoseWithCovarianceStamped>(tb.topic, 100);
           break;
+        case TrackerMessageType::PoseArray: {
+          auto& a = arrays[tb.topic];
+          if (!a) {
+            a = std::make_unique<ArrayOutput>();
+            a->pub = nh.advertise<geometry_msgs::PoseArray>(tb.topic, 100);
+            a->msg.header.frame_id = frame_id;
+          }
+          if (a->msg.poses.size() <= static_cast<std::size_t>(tb.index)) a->msg.poses.resize(tb.index + 1, nanPose());
+          out->array = a.get();
+          break;
+        }
       }
       out->pose_msg.header.frame_id = frame_id;
       out->transform_msg.header.frame_id = frame_id;
@@ -182,15 +195,10 @@ int main(int argc, char** argv) {
       const BodyErrorModelConfig& em = tb.error_model;
       if (em.type == BodyErrorModelType::Markers) {
         out->markers.emplace(em.markers, em.marker_covariances);
-        const Mat3 C0 = em.marker_covariances.front();
-        out->isotropic_markers = true;
-        for (const Mat3& C : em.marker_covariances) {
-          const double s = C.trace() / 3.0;
-          if ((C - s * Mat3::Identity()).cwiseAbs().maxCoeff() > 1e-12 * s || std::abs(C.trace() - C0.trace()) > 1e-12 * s) {
-            out->isotropic_markers = false;
-          }
+        out->isotropic_markers = isIsotropicFle(em.marker_covariances);  // the node's rule (body_error_model.h)
+        if (out->isotropic_markers) {
+          out->marker_model = markerBodyErrorModel(em.markers, em.marker_covariances, Mat3::Identity(), em.fit);
         }
-        if (out->isotropic_markers) out->marker_model = markerBodyErrorModel(em.markers, em.fle_rms);
       } else if (em.type == BodyErrorModelType::Fixed) {
         out->message_cov = em.covariance;
       } else {
@@ -263,12 +271,12 @@ int main(int argc, char** argv) {
       geometry_msgs::PoseStamped ct;
       ct.header.stamp = now;
       ct.header.frame_id = "patient_ref";
-      setPose(ct.pose, scenario.T_patient_ref_ct().R, scenario.T_patient_ref_ct().t);
+      ct.pose = ros_conv::toPoseMsg(scenario.T_patient_ref_ct().R, scenario.T_patient_ref_ct().t);
       ct_pub.publish(ct);
       geometry_msgs::PoseStamped tip;
       tip.header.stamp = now;
       tip.header.frame_id = "pointer";
-      setPose(tip.pose, Mat3::Identity(), kPointerTipOffset);
+      tip.pose = ros_conv::toPoseMsg(Mat3::Identity(), kPointerTipOffset);
       tip_pub.publish(tip);
       geometry_msgs::PoseArray fct, fref;
       fct.header.stamp = fref.header.stamp = now;
@@ -276,9 +284,9 @@ int main(int argc, char** argv) {
       fref.header.frame_id = "patient_ref";
       for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
         geometry_msgs::Pose p;
-        setPose(p, Mat3::Identity(), scenario.fiducialsCt()[k]);
+        p = ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsCt()[k]);
         fct.poses.push_back(p);
-        setPose(p, Mat3::Identity(), scenario.fiducialsRef()[k]);
+        p = ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsRef()[k]);
         fref.poses.push_back(p);
       }
       fid_ct_pub.publish(fct);
@@ -330,9 +338,22 @@ int main(int argc, char** argv) {
       for (auto& out : bodies) {
         const RigidPose& T_true = truth.pose(out->body);
         out->truth_msg.header.stamp = stamp;
-        setPose(out->truth_msg.pose, T_true.R, T_true.t);
+        out->truth_msg.pose = ros_conv::toPoseMsg(T_true.R, T_true.t);
         out->truth_pub.publish(out->truth_msg);
-        if (!truth.isVisible(out->body)) continue;
+        if (!truth.isVisible(out->body)) {
+          // What the driver sends for a tool it cannot see.
+          if (out->array) {
+            out->array->msg.poses[out->config.index] = nanPose();
+          } else if (lost_report == "nan" && out->config.message_type == TrackerMessageType::PoseStamped) {
+            out->pose_msg.header.stamp = stamp;
+            out->pose_msg.pose = nanPose();
+            out->pub.publish(out->pose_msg);
+          } else if (lost_report == "stamp_zero" && out->config.message_type == TrackerMessageType::PoseStamped) {
+            out->pose_msg.header.stamp = ros::Time(0);
+            out->pub.publish(out->pose_msg);
+          }
+          continue;
+        }
 
         RigidPose T = T_true;
         Mat6 cov_message = out->message_cov;
@@ -342,7 +363,7 @@ int main(int argc, char** argv) {
               out->isotropic_markers
                   ? out->marker_model
                   : markerBodyErrorModel(out->config.error_model.markers, out->config.error_model.marker_covariances,
-                                         T.R);
+                                         T.R, out->config.error_model.fit);
           if (out->config.message_type == TrackerMessageType::PoseWithCovarianceStamped) {
             cov_message = toMessageCovariance(T.R, model.covariance);
           }
@@ -358,17 +379,17 @@ int main(int argc, char** argv) {
         switch (out->config.message_type) {
           case TrackerMessageType::PoseStamped:
             out->pose_msg.header.stamp = stamp;
-            setPose(out->pose_msg.pose, T.R, t_msg);
+            out->pose_msg.pose = ros_conv::toPoseMsg(T.R, t_msg);
             out->pub.publish(out->pose_msg);
             break;
           case TrackerMessageType::TransformStamped:
             out->transform_msg.header.stamp = stamp;
-            setTransform(out->transform_msg.transform, T.R, t_msg);
+            out->transform_msg.transform = ros_conv::toTransformMsg(T.R, t_msg);
             out->pub.publish(out->transform_msg);
             break;
           case TrackerMessageType::PoseWithCovarianceStamped: {
             out->pwc_msg.header.stamp = stamp;
-            setPose(out->pwc_msg.pose.pose, T.R, t_msg);
+            out->pwc_msg.pose.pose = ros_conv::toPoseMsg(T.R, t_msg);
             // In message units: the translation blocks scale by 1/s (the node multiplies back by s).
             for (int i = 0; i < 6; ++i) {
               for (int j = 0; j < 6; ++j) {
@@ -379,7 +400,14 @@ int main(int argc, char** argv) {
             out->pub.publish(out->pwc_msg);
             break;
           }
+          case TrackerMessageType::PoseArray:
+            out->array->msg.poses[out->config.index] = ros_conv::toPoseMsg(T.R, t_msg);
+            break;
         }
+      }
+      for (auto& [topic, a] : arrays) {
+        a->msg.header.stamp = stamp;
+        a->pub.publish(a->msg);
       }
       tip_ct_msg.header.stamp = stamp;
       tip_ct_msg.point.x = truth.tip_ct.x();

@@ -303,4 +303,14 @@ PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, con
   return r;
 }
 
+ConfidenceEllipsoid confidenceEllipsoid(const Mat3& Sigma, double confidence) {
+  const Eigen::SelfAdjointEigenSolver<Mat3> eig(Sigma);
+  ConfidenceEllipsoid e;
+  e.axes = eig.eigenvectors();
+  if (e.axes.determinant() < 0) e.axes.col(2) = -e.axes.col(2);
+  const double q = chi2inv3(confidence);
+  for (int k = 0; k < 3; ++k) e.semi_axes(k) = std::sqrt(q * std::max(eig.eigenvalues()(k), 0.0));
+  return e;
+}
+
 }  // namespace surgnav

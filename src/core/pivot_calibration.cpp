@@ -278,3 +278,56 @@ UncertainTransform tipTransform(const PivotCalibrationResult& c) {
 }
 
 }  // namespace surgnav
+
+namespace surgnav {
+
+void PivotCollector::start(const std::string& tool) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (running_) {
+    throw InvalidInputError("a pivot collection of '" + tool_ + "' is already running (STOP_AND_SOLVE or CANCEL it)");
+  }
+  running_ = true;
+  tool_ = tool;
+  poses_.clear();
+  dropped_ = 0;
+}
+
+void PivotCollector::add(const std::string& tool, const RigidPose& T) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!running_ || tool != tool_) return;
+  if (poses_.size() >= max_poses_) {
+    poses_.erase(poses_.begin());
+    ++dropped_;
+  }
+  poses_.push_back(T);
+}
+
+void PivotCollector::requireRunning(const std::string& tool) const {
+  if (!running_) throw InvalidInputError("no pivot collection is running (call START first)");
+  if (tool != tool_) throw InvalidInputError("the running collection is of '" + tool_ + "', not '" + tool + "'");
+}
+
+std::vector<RigidPose> PivotCollector::snapshot(const std::string& tool) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  requireRunning(tool);
+  return poses_;
+}
+
+std::vector<RigidPose> PivotCollector::stop(const std::string& tool) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  requireRunning(tool);
+  running_ = false;
+  return std::move(poses_);
+}
+
+bool PivotCollector::running() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return running_;
+}
+
+std::size_t PivotCollector::dropped() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return dropped_;
+}
+
+}  // namespace surgnav

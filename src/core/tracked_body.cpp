@@ -76,6 +76,19 @@ SampleOutcome TrackedBody::reject(SampleOutcome outcome, std::atomic<std::uint64
   return outcome;
 }
 
+SampleOutcome TrackedBody::refuse(SampleOutcome outcome, const std::string& reason) {
+  received_.fetch_add(1, std::memory_order_relaxed);
+  switch (outcome) {
+    case SampleOutcome::RejectedFrameId: return reject(outcome, rejected_frame_id_, reason);
+    case SampleOutcome::RejectedQuaternion: return reject(outcome, rejected_quaternion_, reason);
+    case SampleOutcome::RejectedDistance: return reject(outcome, rejected_distance_, reason);
+    case SampleOutcome::RejectedCovariance: return reject(outcome, rejected_covariance_, reason);
+    case SampleOutcome::RejectedOutOfOrder: return reject(outcome, rejected_out_of_order_, reason);
+    case SampleOutcome::RejectedFuture: return reject(outcome, rejected_future_, reason);
+    default: return reject(SampleOutcome::RejectedOther, rejected_other_, reason);
+  }
+}
+
 SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, RigidPose* pose) {
   received_.fetch_add(1, std::memory_order_relaxed);
   const std::string& frame_id = msg.frame_id ? *msg.frame_id : std::string();

@@ -49,16 +49,9 @@ std::string joinWarnings(const std::vector<std::string>& warnings) {
 
 geometry_msgs::Quaternion quaternionMsgFromMatrix(const Mat3& R) { return toQuaternionMsg(quaternionFromMatrix(R)); }
 
-// Path names from target to source (the core stores source ... target). Empty when the ids are not the graph's.
-std::vector<std::string> pathTargetToSource(const FrameGraph& graph, const LookupResult& r) {
-  std::vector<std::string> names;
-  try {
-    names = graph.pathNames(r);
-  } catch (const Error&) {
-    names.clear();
-  }
-  std::reverse(names.begin(), names.end());
-  return names;
+// Path names from target to source (the core stores source ... target).
+std::vector<std::string> pathTargetToSource(const LookupResult& r) {
+  return std::vector<std::string>(r.path_names.rbegin(), r.path_names.rend());
 }
 
 ros::Time stampOrZero(double seconds) {
@@ -159,6 +152,21 @@ geometry_msgs::Transform toTransformMsg(const Mat3& R, const Vec3& t) {
   return tf;
 }
 
+geometry_msgs::Pose toPoseMsg(const geometry_msgs::Transform& tf) {
+  geometry_msgs::Pose p;
+  p.position.x = tf.translation.x;
+  p.position.y = tf.translation.y;
+  p.position.z = tf.translation.z;
+  p.orientation = tf.rotation;
+  return p;
+}
+
+bool allFinite(const geometry_msgs::Pose& p) {
+  return std::isfinite(p.position.x) && std::isfinite(p.position.y) && std::isfinite(p.position.z) &&
+         std::isfinite(p.orientation.x) && std::isfinite(p.orientation.y) && std::isfinite(p.orientation.z) &&
+         std::isfinite(p.orientation.w);
+}
+
 // ----- covariances -----
 
 Mat6 toMat6(const boost::array<double, 36>& a) { return Eigen::Map<const RowMajor6>(a.data()); }
@@ -243,6 +251,133 @@ UncertainTransform toUncertainTransform(const geometry_msgs::Transform& tf, cons
   }
 }
 
+StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const geometry_msgs::Transform& tf,
+                        const boost::array<double, 36>& covariance, const boost::array<double, 6>& bounds,
+                        const std::string& what, double unit_tolerance) {
+  const RigidPose T = toRigid(tf, what, 1.0, unit_tolerance);
+  StaticEdge e;
+  e.parent = parent;
+  e.child = child;
+  e.rotation = T.R;
+  e.translation = T.t;
+  e.covariance = toMat6(covariance);
+  const Vec6 b = toVec6(bounds);
+  if (!b.isZero(0.0)) e.bounds = b;
+  return e;
+}
+
+StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
+                        const Provenance& provenance) {
+  StaticEdge e;
+  e.parent = parent;
+  e.child = child;
+  e.rotation = T.rotation();
+  e.translation = T.translation();
+  e.covariance = T.messageCovariance();
+  e.provenance = provenance;
+  return e;
+}
+
+geometry_msgs::TransformStamped toTransformStamped(const RigidPose& T, const std::string& parent,
+                                                   const std::string& child, const ros::Time& stamp) {
+  geometry_msgs::TransformStamped ts;
+  ts.header.frame_id = parent;
+  ts.header.stamp = stamp;
+  ts.child_frame_id = child;
+  ts.transform = toTransformMsg(T.R, T.t);
+  return ts;
+}
+
+geometry_msgs::TransformStamped toTransformStamped(const StaticEdge& edge, const ros::Time& stamp) {
+  geometry_msgs::TransformStamped ts;
+  ts.header.frame_id = edge.parent;
+  ts.header.stamp = stamp;
+  ts.child_frame_id = edge.child;
+  ts.transform = toTransformMsg(edge.rotation, edge.translation);
+  return ts;
+}
+
+// ----- tracker input -----
+
+TrackerMessage toTrackerMessage(const std_msgs::Header& header, const geometry_msgs::Pose& pose,
+                                const boost::array<double, 36>* covariance, double receive_time) {
+  TrackerMessage m;
+  m.frame_id = &header.frame_id;
+  m.stamp = header.stamp.isZero() ? 0.0 : header.stamp.toSec();
+  m.receive_time = receive_time;
+  m.position = Vec3(pose.position.x, pose.position.y, pose.position.z);
+  m.q_xyzw = Eigen::Vector4d(pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w);
+  m.covariance = covariance ? covariance->data() : nullptr;
+  return m;
+}
+
+// ----- listings and diagnostics -----
+
+surgnav::FrameStatus toFrameStatus(const FrameInfo& f, const std::string& topic, const EdgeRecord& record) {
+  surgnav::FrameStatus m;
+  m.name = f.name;
+  m.parent = f.parent;
+  switch (f.kind) {
+    case EdgeKind::Tracked: m.kind = m.KIND_TRACKED; break;
+    case EdgeKind::Joint: m.kind = m.KIND_JOINT; break;
+    case EdgeKind::Static:
+    case EdgeKind::Placeholder: m.kind = m.KIND_STATIC; break;
+    case EdgeKind::None: m.kind = m.KIND_ROOT; break;
+  }
+  m.topic = topic;
+  const bool buffered = f.kind == EdgeKind::Tracked || f.kind == EdgeKind::Joint;
+  if (buffered && f.newest_stamp > 0.0) m.stamp = stampOrZero(f.newest_stamp);
+  m.age = buffered ? (f.newest_stamp > 0.0 ? f.age : -1.0) : 0.0;
+  m.valid = f.valid();
+  m.status = errorBoundStatus(f.status);
+  m.persisted = record.persisted;
+  if (f.kind == EdgeKind::Static || f.kind == EdgeKind::Placeholder) {
+    const Provenance& p = f.provenance;
+    m.source = p.method.empty() ? "scene" : (p.method == "config" ? "scene" : p.method + " " + p.date);
+    if (f.kind == EdgeKind::Placeholder) m.source += " (placeholder)";
+    if (record.stored && !record.persisted) {
+      m.source += "; not persisted (the calibration file holds " + record.stored_provenance.method + " " +
+                  record.stored_provenance.date + ", used after a restart)";
+    }
+  }
+  return m;
+}
+
+diagnostic_msgs::KeyValue keyValue(const std::string& key, const std::string& value) {
+  diagnostic_msgs::KeyValue k;
+  k.key = key;
+  k.value = value;
+  return k;
+}
+
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& h) {
+  diagnostic_msgs::DiagnosticStatus status;
+  status.name = "surgnav: " + h.frame;
+  status.hardware_id = h.topic;
+  const bool ok = h.status == LookupStatus::Ok;
+  status.level = ok ? diagnostic_msgs::DiagnosticStatus::OK : diagnostic_msgs::DiagnosticStatus::WARN;
+  status.message = ok ? "tracking" : std::string(toString(h.status));
+  auto n = [](std::uint64_t v) { return std::to_string(v); };
+  status.values.push_back(keyValue("status", toString(h.status)));
+  status.values.push_back(keyValue("rate (Hz)", fmt(h.rate)));
+  status.values.push_back(keyValue("age (s)", h.age >= 0.0 ? fmt(h.age) : "n/a"));
+  status.values.push_back(keyValue("received", n(h.received)));
+  status.values.push_back(keyValue("accepted", n(h.accepted)));
+  status.values.push_back(keyValue("lost (stamp 0 or NaN)", n(h.lost)));
+  status.values.push_back(keyValue("frame_id empty or '/'-prefixed, taken as the tracker", n(h.frame_id_substituted)));
+  status.values.push_back(keyValue("rejected frame_id", n(h.rejected_frame_id)));
+  status.values.push_back(keyValue("rejected quaternion", n(h.rejected_quaternion)));
+  status.values.push_back(keyValue("rejected distance (max_distance)", n(h.rejected_distance)));
+  status.values.push_back(keyValue("rejected covariance", n(h.rejected_covariance)));
+  status.values.push_back(keyValue("rejected out of order", n(h.rejected_out_of_order)));
+  status.values.push_back(keyValue("rejected future stamp", n(h.rejected_future)));
+  status.values.push_back(keyValue("rejected other", n(h.rejected_other)));
+  if (h.fit_error >= 0.0) status.values.push_back(keyValue("marker fit error (m)", fmt(h.fit_error)));
+  if (h.fle_used > 0.0) status.values.push_back(keyValue("FLE used (m)", fmt(h.fle_used)));
+  status.values.push_back(keyValue("last rejection", h.last_rejection));
+  return status;
+}
+
 // ----- time -----
 
 double toSeconds(const ros::Time& t) { return t.toSec(); }
@@ -268,9 +403,12 @@ std::string errorBoundStatus(LookupStatus status) {
   using EB = surgnav::ErrorBound;
   switch (status) {
     case LookupStatus::Ok: return EB::STATUS_OK;
-    case LookupStatus::InvalidArgument: return EB::STATUS_ERROR;
+    case LookupStatus::InvalidArgument:
+    case LookupStatus::NonFinite: return EB::STATUS_ERROR;
     case LookupStatus::UnknownFrame: return EB::STATUS_UNKNOWN_FRAME;
     case LookupStatus::NotConnected: return EB::STATUS_NOT_CONNECTED;
+    case LookupStatus::Uncalibrated: return EB::STATUS_UNCALIBRATED;
+    case LookupStatus::NoData: return EB::STATUS_NO_DATA;
     case LookupStatus::Stale: return EB::STATUS_STALE;
     case LookupStatus::Missing: return EB::STATUS_MISSING;
     // GAP: the bracketing samples are too far apart to interpolate; like extrapolation, the time is refused
@@ -281,37 +419,44 @@ std::string errorBoundStatus(LookupStatus status) {
   return EB::STATUS_ERROR;
 }
 
-void fillLookupResponse(const FrameGraph& graph, const LookupResult& r, const std::string& target,
-                        const std::string& source, surgnav::LookupPose::Response& res) {
+namespace {
+// The figures both LookupPose and ErrorBound carry, from one result.
+template <class M>
+void copyFigures(const LookupResult& r, M& m) {
+  m.point_covariance = toArray9(r.point.point.covariance);
+  m.rms = r.point.position.rms;
+  m.bound = r.point.position.bound;
+  m.worst_case = r.point.position.worst_case;
+  m.confidence = r.point.position.confidence;
+  m.rotation_rms = r.point.orientation.rms;
+  m.rotation_bound = r.point.orientation.bound;
+  m.rotation_worst_case = r.point.orientation.worst_case;
+}
+}  // namespace
+
+void fillLookupResponse(const LookupResult& r, const std::string& target, const std::string& source,
+                        surgnav::LookupPose::Response& res) {
   res = surgnav::LookupPose::Response();
   res.success = r.ok();
-  res.message = r.message;
+  res.message = r.ok() ? r.warning : r.message;
   res.status = errorBoundStatus(r.status);
   res.transform.header.frame_id = target;
   res.transform.child_frame_id = source;
-  res.path = pathTargetToSource(graph, r);
+  res.path = pathTargetToSource(r);
   if (!r.ok()) return;  // numbers stay 0: not meaningful
-
   const UncertainTransform& T = r.T_target_source;
   res.transform.header.stamp = stampOrZero(r.stamp);
   res.transform.transform = toTransformMsg(T.rotation(), T.translation());
   res.covariance = toArray36(T.messageCovariance());
   res.point_in_target = toPointMsg(r.point.point.position);
-  res.point_covariance = toArray9(r.point.point.covariance);
-  res.rms = r.point.position.rms;
-  res.bound = r.point.position.bound;
-  res.worst_case = r.point.position.worst_case;
-  res.rotation_rms = r.point.orientation.rms;
-  res.rotation_bound = r.point.orientation.bound;
-  res.rotation_worst_case = r.point.orientation.worst_case;
-  res.confidence = r.point.position.confidence;
+  copyFigures(r, res);
 }
 
-surgnav::ErrorBound toErrorBound(const FrameGraph& graph, const LookupResult& r, const std::string& watch_name,
-                                 const std::string& target, const std::string& source, const Vec3& point_source,
-                                 double confidence) {
+surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
+                                 const std::string& source, const Vec3& point_source, double confidence) {
   surgnav::ErrorBound eb;
   eb.header.frame_id = target;
+  eb.header.stamp = stampOrZero(r.stamp);
   eb.name = watch_name;
   eb.target_frame = target;
   eb.source_frame = source;
@@ -319,23 +464,14 @@ surgnav::ErrorBound toErrorBound(const FrameGraph& graph, const LookupResult& r,
   eb.confidence = confidence;
   eb.valid = r.ok();
   eb.status = errorBoundStatus(r.status);
-  eb.message = r.message;
-  eb.path = pathTargetToSource(graph, r);
+  eb.message = r.ok() ? r.warning : r.message;
+  eb.path = pathTargetToSource(r);
   if (!eb.valid) return eb;  // numbers stay 0: not meaningful
-
   const UncertainTransform& T = r.T_target_source;
-  eb.header.stamp = stampOrZero(r.stamp);
   eb.point = toPointMsg(r.point.point.position);
-  eb.point_covariance = toArray9(r.point.point.covariance);
   eb.transform = toTransformMsg(T.rotation(), T.translation());
   eb.pose_covariance = toArray36(T.messageCovariance());
-  eb.rms = r.point.position.rms;
-  eb.bound = r.point.position.bound;
-  eb.worst_case = r.point.position.worst_case;
-  eb.confidence = r.point.position.confidence;
-  eb.rotation_rms = r.point.orientation.rms;
-  eb.rotation_bound = r.point.orientation.bound;
-  eb.rotation_worst_case = r.point.orientation.worst_case;
+  copyFigures(r, eb);
   return eb;
 }
 

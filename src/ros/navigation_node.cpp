@@ -1,17 +1,25 @@
-// Start-up of the surgnav node: scene, calibration file, graph, publishers, services, timers.
+// Start-up of the surgnav node: scene, graph, calibration file, publishers, services, timers, spinners.
 #include "surgnav/ros/navigation_node.h"
 
-#include <visualization_msgs/MarkerArray.h>
-
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
+#include <visualization_msgs/MarkerArray.h>
 
 #include "surgnav/ErrorBound.h"
 #include "surgnav/core/errors.h"
-#include "surgnav/core/rotation.h"
+#include "surgnav/core/scene_graph.h"
+#include "surgnav/ros/conversions.h"
 
 namespace surgnav {
 
-NavigationNode::NavigationNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
+NavigationNode::NavigationNode(ros::NodeHandle nh, ros::NodeHandle pnh)
+    : nh_(nh), pnh_(pnh), tracker_nh_(nh), tracker_pnh_(pnh), long_pnh_(pnh) {
+  tracker_nh_.setCallbackQueue(&tracker_queue_);
+  tracker_pnh_.setCallbackQueue(&tracker_queue_);
+  long_pnh_.setCallbackQueue(&long_queue_);
+}
+
+NavigationNode::~NavigationNode() = default;
 
 void NavigationNode::initialize() {
   loadScene();
@@ -19,6 +27,16 @@ void NavigationNode::initialize() {
   advertise();
   subscribeBodies();
   ROS_INFO_STREAM("surgnav: scene '" << scene_.source_name << "' resolved:\n" << describeScene(scene_));
+}
+
+void NavigationNode::spin() {
+  ros::AsyncSpinner tracker_spinner(1, &tracker_queue_);
+  ros::AsyncSpinner long_spinner(kMaxLongCalls + 1, &long_queue_);
+  ros::AsyncSpinner service_spinner(2);
+  tracker_spinner.start();
+  long_spinner.start();
+  service_spinner.start();
+  ros::waitForShutdown();
 }
 
 void NavigationNode::loadScene() {
@@ -33,11 +51,34 @@ void NavigationNode::loadScene() {
   if (pnh_.getParam("calibration_file", param_path) && !param_path.empty()) {
     calibration_path_ = param_path == "none" ? "" : resolveConfigPath(param_path, "");
   }
+}
+
+void NavigationNode::buildGraph() {
+  graph_ = buildFrameGraph(scene_, /*external_clock=*/true);
+  for (const TrackedBodyConfig& config : scene_.tracked_bodies) {
+    auto body = std::make_unique<Body>(config);
+    body->frame = graph_->frameId(config.frame);
+    bodies_.push_back(std::move(body));
+  }
+  for (const StaticEdge& edge : scene_.static_edges) {
+    if (edge.placeholder) {
+      ROS_WARN_STREAM("surgnav: '" << edge.child << "' has only a placeholder edge from '" << edge.parent
+                                   << "': chains through it are UNCALIBRATED until it is registered");
+    }
+  }
+  store_ = std::make_unique<CalibrationStore>(*graph_, scene_, calibration_path_);
   if (calibration_path_.empty()) {
     ROS_WARN("surgnav: no calibration file: calibrations and registrations will not be persisted");
     return;
   }
-  const CalibrationLoadResult loaded = loadCalibrationWithFallback(calibration_path_);
+  for (const std::string& line : store_->load()) {
+    if (line.rfind("SKIPPED", 0) == 0) {
+      ROS_ERROR_STREAM("surgnav: " << line);
+    } else {
+      ROS_INFO_STREAM("surgnav: " << line);
+    }
+  }
+  const CalibrationLoadResult& loaded = store_->loadResult();
   switch (loaded.source) {
     case CalibrationSource::None:
       ROS_INFO_STREAM("surgnav: no calibration file yet at '" << calibration_path_ << "' (first start)");
@@ -51,63 +92,6 @@ void NavigationNode::loadScene() {
                                          << loaded.path_used << "'");
       break;
   }
-  calibration_data_ = loaded.data;
-  for (const std::string& line : applyCalibration(scene_, calibration_data_)) ROS_INFO_STREAM("surgnav: " << line);
-}
-
-void NavigationNode::buildGraph() {
-  FrameGraphConfig graph_config;
-  graph_ = std::make_unique<FrameGraph>(graph_config);
-  for (const FrameConfig& frame : scene_.frames) graph_->addFrame(frame.name);
-
-  for (const TrackedBodyConfig& config : scene_.tracked_bodies) {
-    auto body = std::make_unique<Body>();
-    body->config = config;
-    TrackedEdgeConfig edge;
-    edge.max_age = config.max_age > 0.0 ? config.max_age : std::numeric_limits<double>::infinity();
-    edge.buffer_duration = scene_.interpolation.buffer_duration;
-    edge.max_interpolation_gap = scene_.interpolation.max_gap;
-    edge.extrapolation_tolerance = scene_.interpolation.extrapolation_tolerance;
-    edge.bound_sigmas = scene_.bound_sigmas;
-    const BodyErrorModelConfig& model = config.error_model;
-    if (model.type == BodyErrorModelType::Fixed) {
-      edge.default_covariance = model.covariance;
-      edge.bounds = model.bounds;
-    } else if (model.type == BodyErrorModelType::Markers) {
-      bool isotropic = true;
-      const Mat3& C0 = model.marker_covariances.front();
-      for (const Mat3& C : model.marker_covariances) {
-        isotropic = isotropic && (C - C0).cwiseAbs().maxCoeff() <= 1e-15 &&
-                    (C - C(0, 0) * Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-15;
-      }
-      body->anisotropic_markers = !isotropic;
-      body->marker_model = isotropic ? markerBodyErrorModel(model.markers, model.fle_rms)
-                                     : markerBodyErrorModel(model.markers, model.marker_covariances);
-    }
-    graph_->setTracked(config.parent, config.frame, edge);
-    bodies_.push_back(std::move(body));
-  }
-
-  for (const StaticEdgeConfig& edge : scene_.static_edges) {
-    if (edge.placeholder) {
-      // A placeholder (an identity CT registration, say) is never reported as valid: the child stays
-      // unconnected until a registration or calibration replaces it.
-      graph_->addFrame(edge.parent);
-      graph_->addFrame(edge.child);
-      ROS_WARN_STREAM("surgnav: '" << edge.child << "' has only a placeholder edge from '" << edge.parent
-                                   << "': chains through it are NOT_CONNECTED until it is registered");
-      continue;
-    }
-    StaticProvenance provenance;
-    provenance.method = "config";
-    if (const CalibrationEntry* entry = calibration_data_.find(edge.child)) {
-      provenance.method = entry->provenance.method;
-      provenance.sample_count = static_cast<int>(entry->provenance.samples);
-      provenance.residual = entry->provenance.residual;
-    }
-    graph_->addStatic(edge.parent, edge.child, edge.rotation, edge.translation, edge.covariance, edge.bounds,
-                      provenance);
-  }
 }
 
 void NavigationNode::advertise() {
@@ -116,7 +100,12 @@ void NavigationNode::advertise() {
   diagnostics_publisher_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   tf_static_broadcaster_ = std::make_unique<tf2_ros::StaticTransformBroadcaster>();
-  publishStaticTransforms();
+  // /tf_static follows every change of the write path, under its lock (one broadcaster call at a time).
+  store_->setChangeCallback([this](const std::vector<StaticEdge>& edges) { publishStaticTransforms(edges); });
+  std::vector<StaticEdge> edges;
+  for (StaticEdge& e : graph_->staticEdges())
+    if (!e.placeholder) edges.push_back(std::move(e));
+  publishStaticTransforms(edges);
 
   for (const WatchConfig& config : scene_.watches) {
     auto watch = std::make_unique<Watch>();
@@ -124,8 +113,8 @@ void NavigationNode::advertise() {
     watch->pose_publisher = pnh_.advertise<geometry_msgs::PoseWithCovarianceStamped>(config.name + "/pose", 10);
     if (config.rate > 0.0) {
       Watch* w = watch.get();
-      watch_timers_.push_back(pnh_.createTimer(ros::Duration(1.0 / config.rate),
-                                               [this, w](const ros::TimerEvent&) { evaluateWatch(*w, true); }));
+      watch_timers_.push_back(tracker_pnh_.createTimer(ros::Duration(1.0 / config.rate),
+                                                       [this, w](const ros::TimerEvent&) { evaluateWatch(*w, true); }));
     }
     watches_.push_back(std::move(watch));
   }
@@ -133,23 +122,23 @@ void NavigationNode::advertise() {
   services_.push_back(pnh_.advertiseService("lookup", &NavigationNode::onLookup, this));
   services_.push_back(pnh_.advertiseService("register_points", &NavigationNode::onRegisterPoints, this));
   services_.push_back(pnh_.advertiseService("calibrate_pivot", &NavigationNode::onCalibratePivot, this));
-  services_.push_back(pnh_.advertiseService("collect_point", &NavigationNode::onCollectPoint, this));
   services_.push_back(pnh_.advertiseService("set_transform", &NavigationNode::onSetTransform, this));
   services_.push_back(pnh_.advertiseService("list_frames", &NavigationNode::onListFrames, this));
   services_.push_back(pnh_.advertiseService("save_calibration", &NavigationNode::onSaveCalibration, this));
+  services_.push_back(pnh_.advertiseService("lock", &NavigationNode::onLock, this));
+  services_.push_back(long_pnh_.advertiseService("collect_point", &NavigationNode::onCollectPoint, this));
 
   // The graph clock follows ROS time (sim time under playback), so bodies that stop reporting go STALE and
   // the watches say so even when no sample arrives.
   double clock_rate = 20.0;
   pnh_.param("clock_rate", clock_rate, clock_rate);
-  if (!(clock_rate > 0.0)) throw ConfigError("parameter 'clock_rate' must be > 0 Hz");
-  clock_timer_ = pnh_.createTimer(ros::Duration(1.0 / clock_rate), [this](const ros::TimerEvent&) {
-    const ros::Time now = ros::Time::now();
-    if (now.isZero()) return;  // sim time before the first /clock
-    noteInsertResult(graph_->setCurrentTime(now.toSec()));
+  if (!(clock_rate > 0.0 && clock_rate <= 1000.0)) throw ConfigError("parameter 'clock_rate' must be in (0, 1000] Hz");
+  clock_timer_ = tracker_pnh_.createTimer(ros::Duration(1.0 / clock_rate), [this](const ros::TimerEvent&) {
+    followClock();
     for (auto& watch : watches_) evaluateWatch(*watch, false);
   });
-  diagnostics_timer_ = pnh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
+  diagnostics_timer_ =
+      tracker_pnh_.createTimer(ros::Duration(1.0), [this](const ros::TimerEvent&) { publishDiagnostics(); });
 }
 
 }  // namespace surgnav

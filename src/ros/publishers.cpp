@@ -1,8 +1,8 @@
 // What the node publishes: ErrorBound and PoseWithCovarianceStamped per watch, RViz ellipsoids, /tf_static,
-// and per-body /diagnostics.
+// and /diagnostics. Watches and diagnostics run on the tracker thread only (navigation_node.h).
 #include <algorithm>
 
-#include <Eigen/Eigenvalues>
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <visualization_msgs/MarkerArray.h>
 
 #include "surgnav/ErrorBound.h"
@@ -12,62 +12,48 @@
 
 namespace surgnav {
 
-void NavigationNode::onFrameUpdated(const std::string& frame) {
-  for (auto& watch : watches_) {
-    if (watch->config.mode != WatchMode::OnUpdate) continue;
-    bool on_chain;
-    {
-      std::lock_guard<std::mutex> lock(watch->mutex);
-      // Until a chain has been walked, any update may matter.
-      on_chain = watch->last_path.empty() ||
-                 std::find(watch->last_path.begin(), watch->last_path.end(), frame) != watch->last_path.end();
-    }
-    if (on_chain) evaluateWatch(*watch, true);
-  }
-}
-
 void NavigationNode::evaluateWatch(Watch& watch, bool publish) {
   const WatchConfig& c = watch.config;
-  const LookupResult result = graph_->tryLookup(c.target, c.source, 0.0, c.point, c.confidence);
-  const ErrorBound msg = ros_conv::toErrorBound(*graph_, result, c.name, c.target, c.source, c.point, c.confidence);
-  {
-    std::lock_guard<std::mutex> lock(watch.mutex);
-    if (result.ok()) watch.last_path = msg.path;
-    const bool changed = !watch.published || watch.last_valid != msg.valid;
-    // One message per chain state: a valid result is published once per stamp (two bodies updating at the
-    // same stamp give one message), a validity change always.
-    if (!publish && !changed) return;
-    if (msg.valid && watch.published && watch.last_valid && msg.header.stamp.toSec() == watch.last_stamp) return;
-    watch.published = true;
-    watch.last_valid = msg.valid;
-    watch.last_stamp = msg.header.stamp.toSec();
-  }
+  graph_->tryLookup(c.target, c.source, 0.0, c.point, c.confidence, watch.result);
+  const LookupResult& r = watch.result;
+  if (r.ok()) watch.last_path = r.path;
+  const bool valid = r.ok();
+  const char* status = toString(r.status);
+  const bool changed = !watch.published || watch.last_valid != valid || watch.last_status != status;
+  if (!publish && !changed) return;
+  // Per watch, stamps never decrease: a result about data older than what was already published (a valid chain
+  // whose common time lags an invalid verdict) is not published.
+  if (watch.published && r.stamp < watch.last_stamp) return;
+  // One valid message per chain state: two bodies updating at the same stamp give one message.
+  if (valid && watch.published && watch.last_valid && r.stamp == watch.last_stamp) return;
+  watch.published = true;
+  watch.last_valid = valid;
+  watch.last_status = status;
+  watch.last_stamp = r.stamp;
+  const ErrorBound msg = ros_conv::toErrorBound(r, c.name, c.target, c.source, c.point, c.confidence);
   error_bounds_publisher_.publish(msg);
-  if (!msg.valid) return;  // an invalid chain is never published as a pose
-  watch.pose_publisher.publish(ros_conv::toPoseWithCovarianceStamped(result.T_target_source, c.target, msg.header.stamp));
-  publishMarkers(watch, result);
+  if (!valid) return;  // an invalid chain is never published as a pose
+  watch.pose_publisher.publish(ros_conv::toPoseWithCovarianceStamped(r.T_target_source, c.target, msg.header.stamp));
+  publishMarkers(watch);
 }
 
-void NavigationNode::publishMarkers(const Watch& watch, const LookupResult& result) {
+void NavigationNode::publishMarkers(const Watch& watch) {
   if (markers_publisher_.getNumSubscribers() == 0) return;
   const WatchConfig& c = watch.config;
-  // The confidence ellipsoid: semi-axes sqrt(chi2inv(conf, 3) lambda_i) along the eigenvectors of Sigma_x.
-  Eigen::SelfAdjointEigenSolver<Mat3> eig(result.point.point.covariance);
-  Mat3 axes = eig.eigenvectors();
-  if (axes.determinant() < 0) axes.col(2) = -axes.col(2);
-  const double q = chi2inv3(c.confidence);
+  const LookupResult& r = watch.result;
+  const ConfidenceEllipsoid e = confidenceEllipsoid(r.point.point.covariance, c.confidence);
   visualization_msgs::MarkerArray array;
   visualization_msgs::Marker m;
   m.header.frame_id = c.target;
-  m.header.stamp = ros_conv::toRosTime(result.stamp);
+  m.header.stamp = ros_conv::toRosTime(r.stamp);
   m.ns = c.name;
   m.id = 0;
   m.type = visualization_msgs::Marker::SPHERE;
   m.action = visualization_msgs::Marker::ADD;
-  m.pose = ros_conv::toPoseMsg(axes, result.point.point.position);
-  m.scale.x = 2.0 * std::sqrt(q * std::max(eig.eigenvalues()[0], 0.0));
-  m.scale.y = 2.0 * std::sqrt(q * std::max(eig.eigenvalues()[1], 0.0));
-  m.scale.z = 2.0 * std::sqrt(q * std::max(eig.eigenvalues()[2], 0.0));
+  m.pose = ros_conv::toPoseMsg(e.axes, r.point.point.position);
+  m.scale.x = 2.0 * e.semi_axes(0);
+  m.scale.y = 2.0 * e.semi_axes(1);
+  m.scale.z = 2.0 * e.semi_axes(2);
   m.color.r = 1.0f;
   m.color.g = 0.4f;
   m.color.a = 0.5f;
@@ -76,12 +62,11 @@ void NavigationNode::publishMarkers(const Watch& watch, const LookupResult& resu
   markers_publisher_.publish(array);
 }
 
-void NavigationNode::publishStaticTransforms() {
+void NavigationNode::publishStaticTransforms(const std::vector<StaticEdge>& edges) {
+  const ros::Time stamp = ros::Time::now();
   std::vector<geometry_msgs::TransformStamped> transforms;
-  for (const StaticEdgeInfo& edge : graph_->staticEdges()) {
-    transforms.push_back(ros_conv::toTransformStamped(edge.T_parent_child, edge.parent, edge.child,
-                                                      ros::Time::now().isZero() ? ros::Time(0) : ros::Time::now()));
-  }
+  transforms.reserve(edges.size());
+  for (const StaticEdge& edge : edges) transforms.push_back(ros_conv::toTransformStamped(edge, stamp));
   tf_static_broadcaster_->sendTransform(transforms);
 }
 
@@ -90,40 +75,33 @@ void NavigationNode::publishDiagnostics() {
   array.header.stamp = ros::Time::now();
   const std::vector<FrameInfo> frames = graph_->listFrames();
   for (const auto& body : bodies_) {
-    diagnostic_msgs::DiagnosticStatus status;
-    status.name = "surgnav: " + body->config.frame;
-    status.hardware_id = body->config.topic;
-    const auto info = std::find_if(frames.begin(), frames.end(),
-                                   [&](const FrameInfo& f) { return f.name == body->config.frame; });
-    double rate = 0.0;
-    std::string last_rejection;
-    {
-      std::lock_guard<std::mutex> lock(body->mutex);
-      const auto& s = body->recent_stamps;
-      if (s.size() >= 2 && s.back() > s.front()) rate = (s.size() - 1) / (s.back() - s.front());
-      last_rejection = body->last_rejection;
+    BodyHealth health = body->input.health();
+    const auto info = std::find_if(frames.begin(), frames.end(), [&](const FrameInfo& f) { return f.name == health.frame; });
+    if (info != frames.end()) {
+      health.status = info->status;
+      health.age = info->newest_stamp > 0.0 ? info->age : -1.0;
     }
-    const bool valid = info != frames.end() && info->valid;
-    status.level = valid ? diagnostic_msgs::DiagnosticStatus::OK : diagnostic_msgs::DiagnosticStatus::WARN;
-    status.message = valid ? "tracking" : (info == frames.end() || info->sample_count == 0 ? "no data" : "stale or missing");
-    auto kv = [&status](const std::string& key, const std::string& value) {
-      diagnostic_msgs::KeyValue k;
-      k.key = key;
-      k.value = value;
-      status.values.push_back(k);
-    };
-    kv("rate (Hz)", std::to_string(rate));
-    kv("age (s)", info != frames.end() ? std::to_string(info->age) : "n/a");
-    kv("received", std::to_string(body->received.load()));
-    kv("accepted", std::to_string(body->accepted.load()));
-    kv("rejected NaN/Inf (missing reports)", std::to_string(body->rejected_nan.load()));
-    kv("rejected quaternion", std::to_string(body->rejected_quaternion.load()));
-    kv("rejected frame_id", std::to_string(body->rejected_frame_id.load()));
-    kv("rejected stamp", std::to_string(body->rejected_stamp.load()));
-    kv("rejected other", std::to_string(body->rejected_other.load()));
-    kv("last rejection", last_rejection);
-    array.status.push_back(status);
+    array.status.push_back(ros_conv::toDiagnosticStatus(health));
   }
+  // The write path: where the calibrations came from, skipped entries, the lock.
+  diagnostic_msgs::DiagnosticStatus cal;
+  cal.name = "surgnav: calibration";
+  cal.hardware_id = calibration_path_.empty() ? "(none)" : calibration_path_;
+  const std::vector<SkippedEntry> skipped = store_->skipped();
+  const bool from_backup = store_->loadResult().source == CalibrationSource::Backup;
+  cal.level = (!skipped.empty() || from_backup || store_->auditErrors() > 0) ? diagnostic_msgs::DiagnosticStatus::ERROR
+                                                                             : diagnostic_msgs::DiagnosticStatus::OK;
+  cal.message = !skipped.empty() ? std::to_string(skipped.size()) + " stored calibration(s) skipped (do not fit the scene)"
+                : from_backup    ? "calibration file refused: running on its last good backup"
+                                 : (calibration_path_.empty() ? "not persisting (no calibration file)" : "ok");
+  cal.values.push_back(ros_conv::keyValue("locked", store_->locked() ? "true" : "false"));
+  cal.values.push_back(ros_conv::keyValue("loaded from", toString(store_->loadResult().source) + " " +
+                                                             store_->loadResult().path_used));
+  cal.values.push_back(ros_conv::keyValue("audit file", store_->auditPath()));
+  cal.values.push_back(ros_conv::keyValue("audit lines not written", std::to_string(store_->auditErrors())));
+  cal.values.push_back(ros_conv::keyValue("time jumps (tracked buffers cleared)", std::to_string(graph_->timeJumps())));
+  for (const SkippedEntry& s : skipped) cal.values.push_back(ros_conv::keyValue("skipped " + s.edge.name(), s.reason));
+  array.status.push_back(cal);
   diagnostics_publisher_.publish(array);
 }
 

@@ -279,7 +279,7 @@ TEST_F(IgtlBridgeTest, TwoClientsLatchedStaticEdgesDisconnectAndReconnect) {
   for (Client* c : {a.get(), b.get()}) {
     const auto ct = next(*c, "TRANSFORM", "CtToPatientRef");
     ASSERT_TRUE(ct) << "no latched CtToPatientRef";
-    const surgnav::StaticEdgeConfig* e = scene.findStaticEdge("ct");
+    const surgnav::StaticEdge* e = scene.findStaticEdge("ct");
     geometry_msgs::Transform T;
     T.translation.x = e->translation.x();
     T.translation.y = e->translation.y();

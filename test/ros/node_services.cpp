@@ -265,7 +265,7 @@ TEST_F(NodeServices, RegisterPointsKnownAnswerAndStore) {
   expectLookupEquals(lookup("patient_ref", "mri", q, 0.95), stored, q, 0.95);
 
   const surgnav::CalibrationData file = surgnav::loadCalibrationFile(path);
-  const surgnav::CalibrationEntry* e = file.find("mri");
+  const surgnav::StaticEdge* e = file.find("mri");
   ASSERT_NE(e, nullptr) << "registration not in " << path;
   EXPECT_EQ(e->parent, "patient_ref");
   EXPECT_EQ(e->provenance.method, "paired_point");
@@ -316,7 +316,7 @@ TEST_F(NodeServices, CalibratePivotGivenPosesKnownAnswerAndStore) {
       UncertainTransform::fromMessage(tipT.rotation(), tipT.translation(), tipT.messageCovariance());
   expectLookupEquals(lookup("pointer", "pointer_tip"), expected, Vec3::Zero(), 0.95);
   const surgnav::CalibrationData file = surgnav::loadCalibrationFile(calibrationPath());
-  const surgnav::CalibrationEntry* e = file.find("pointer_tip");
+  const surgnav::StaticEdge* e = file.find("pointer_tip");
   ASSERT_NE(e, nullptr);
   EXPECT_EQ(e->parent, "pointer");
   EXPECT_EQ(e->provenance.method, "pivot");

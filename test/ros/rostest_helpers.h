@@ -17,6 +17,7 @@
 #include "surgnav/LookupPose.h"
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/scene_config.h"
+#include "surgnav/core/scene_graph.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/ros/conversions.h"
 
@@ -30,32 +31,15 @@ inline std::string testSceneFile() { return std::string(SURGNAV_SOURCE_DIR) + "/
 
 inline surgnav::SceneConfig loadTestScene() { return surgnav::loadSceneConfigFile(testSceneFile()); }
 
-/// The frame graph of a scene with fixed error models, built with the core the way the scene declares it
-/// (tracked edges with their fixed covariance, non-placeholder static edges with their covariance).
+/// The frame graph of a scene with fixed error models, built with the core the way the node builds it (the scene
+/// -> graph builder; the clock follows the samples here).
 inline std::unique_ptr<surgnav::FrameGraph> referenceGraph(const surgnav::SceneConfig& scene) {
-  auto graph = std::make_unique<surgnav::FrameGraph>();
-  for (const auto& f : scene.frames) graph->addFrame(f.name);
-  for (const auto& b : scene.tracked_bodies) {
-    surgnav::TrackedEdgeConfig edge;
-    edge.max_age = b.max_age > 0.0 ? b.max_age : std::numeric_limits<double>::infinity();
-    edge.buffer_duration = scene.interpolation.buffer_duration;
-    edge.max_interpolation_gap = scene.interpolation.max_gap;
-    edge.extrapolation_tolerance = scene.interpolation.extrapolation_tolerance;
-    edge.bound_sigmas = scene.bound_sigmas;
-    edge.default_covariance = b.error_model.covariance;
-    edge.bounds = b.error_model.bounds;
-    graph->setTracked(b.parent, b.frame, edge);
-  }
-  for (const auto& e : scene.static_edges) {
-    if (e.placeholder) continue;
-    graph->addStatic(e.parent, e.child, e.rotation, e.translation, e.covariance, e.bounds);
-  }
-  return graph;
+  return surgnav::buildFrameGraph(scene, /*external_clock=*/false);
 }
 
 /// A static edge of the scene as an UncertainTransform (message-convention covariance, bounds from 3 sigma).
 inline surgnav::UncertainTransform sceneEdge(const surgnav::SceneConfig& scene, const std::string& child) {
-  const surgnav::StaticEdgeConfig* e = scene.findStaticEdge(child);
+  const surgnav::StaticEdge* e = scene.findStaticEdge(child);
   if (!e) throw std::runtime_error("no static edge to '" + child + "' in the test scene");
   return surgnav::UncertainTransform::fromMessage(e->rotation, e->translation, e->covariance, e->bounds,
                                                   scene.bound_sigmas);
@@ -119,7 +103,7 @@ inline geometry_msgs::PoseStamped poseStamped(const std::string& frame_id, const
 }
 
 /// The rotation and translation the node reads from a pose message (quaternion normalised).
-inline surgnav::ros_conv::RigidPose asNodeReadsIt(const geometry_msgs::Pose& p) {
+inline surgnav::RigidPose asNodeReadsIt(const geometry_msgs::Pose& p) {
   return surgnav::ros_conv::toRigid(p, "test pose");
 }
 

@@ -308,7 +308,7 @@ TEST(Conversions, LookupResponseMatchesCore) {
 
   surgnav::LookupPose::Response res;
   res.rms = 123.0;  // overwritten
-  fillLookupResponse(g, r, "patient_ref", "pointer_tip", res);
+  fillLookupResponse(r, "patient_ref", "pointer_tip", res);
   EXPECT_TRUE(res.success);
   EXPECT_EQ(res.status, surgnav::ErrorBound::STATUS_OK);
   EXPECT_TRUE(res.message.empty());
@@ -338,7 +338,7 @@ TEST(Conversions, LookupResponseMatchesCore) {
   EXPECT_EQ(res.path, expected);
 
   // The ErrorBound of the same result carries the same numbers.
-  const surgnav::ErrorBound eb = toErrorBound(g, r, "tip", "patient_ref", "pointer_tip", q, 0.9);
+  const surgnav::ErrorBound eb = toErrorBound(r, "tip", "patient_ref", "pointer_tip", q, 0.9);
   EXPECT_TRUE(eb.valid);
   EXPECT_EQ(eb.status, surgnav::ErrorBound::STATUS_OK);
   EXPECT_EQ(eb.header.frame_id, "patient_ref");
@@ -367,7 +367,7 @@ TEST(Conversions, StaticChainLookupHasStampZero) {
   const LookupResult r = g.tryLookup("pointer", "pointer_tip");
   ASSERT_TRUE(r.ok()) << r.message;
   surgnav::LookupPose::Response res;
-  fillLookupResponse(g, r, "pointer", "pointer_tip", res);
+  fillLookupResponse(r, "pointer", "pointer_tip", res);
   EXPECT_EQ(res.transform.header.stamp, ros::Time(0, 0));
   EXPECT_NEAR(res.transform.transform.translation.z, 0.15, 1e-15);
   EXPECT_EQ(res.confidence, kDefaultConfidence);
@@ -399,7 +399,7 @@ TEST(Conversions, ErrorBoundOfFailingLookupIsInvalid) {
   g.setCurrentTime(103.0);
   const LookupResult stale = g.tryLookup("patient_ref", "pointer_tip", 0.0, q, 0.95);
   ASSERT_EQ(stale.status, LookupStatus::Stale);
-  const surgnav::ErrorBound eb = toErrorBound(g, stale, "tip", "patient_ref", "pointer_tip", q, 0.95);
+  const surgnav::ErrorBound eb = toErrorBound(stale, "tip", "patient_ref", "pointer_tip", q, 0.95);
   EXPECT_FALSE(eb.valid);
   EXPECT_EQ(eb.status, surgnav::ErrorBound::STATUS_STALE);
   EXPECT_EQ(eb.message, stale.message);
@@ -410,7 +410,7 @@ TEST(Conversions, ErrorBoundOfFailingLookupIsInvalid) {
   expectAllNumbersZero(eb);
 
   surgnav::LookupPose::Response res;
-  fillLookupResponse(g, stale, "patient_ref", "pointer_tip", res);
+  fillLookupResponse(stale, "patient_ref", "pointer_tip", res);
   EXPECT_FALSE(res.success);
   EXPECT_EQ(res.status, surgnav::ErrorBound::STATUS_STALE);
   EXPECT_EQ(res.message, stale.message);
@@ -421,7 +421,7 @@ TEST(Conversions, ErrorBoundOfFailingLookupIsInvalid) {
 
   // UNKNOWN_FRAME.
   const LookupResult unknown = g.tryLookup("patient_ref", "no_such_frame");
-  const surgnav::ErrorBound eu = toErrorBound(g, unknown, "w", "patient_ref", "no_such_frame", q, 0.95);
+  const surgnav::ErrorBound eu = toErrorBound(unknown, "w", "patient_ref", "no_such_frame", q, 0.95);
   EXPECT_FALSE(eu.valid);
   EXPECT_EQ(eu.status, surgnav::ErrorBound::STATUS_UNKNOWN_FRAME);
   EXPECT_NE(eu.message.find("no_such_frame"), std::string::npos);
@@ -432,7 +432,7 @@ TEST(Conversions, ErrorBoundOfFailingLookupIsInvalid) {
   ASSERT_GT(reused.point.position.rms, 0.0);
   reused.status = LookupStatus::Gap;
   reused.message = "gap";
-  const surgnav::ErrorBound eg = toErrorBound(g, reused, "w", "pointer", "pointer_tip", q, 0.95);
+  const surgnav::ErrorBound eg = toErrorBound(reused, "w", "pointer", "pointer_tip", q, 0.95);
   EXPECT_FALSE(eg.valid);
   EXPECT_EQ(eg.status, surgnav::ErrorBound::STATUS_EXTRAPOLATION);
   expectAllNumbersZero(eg);

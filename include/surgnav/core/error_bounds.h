@@ -52,6 +52,14 @@ double rmsError(const Mat3& Sigma);
 double confidenceBound(const Mat3& Sigma, double confidence);
 ErrorFigures errorFigures(const Mat3& Sigma, const Vec3& worst_case_axes, double confidence);
 
+/// The confidence ellipsoid of a 3-D error: semi-axes sqrt(chi2inv(c, 3) lambda_i) along the eigenvectors of
+/// Sigma (the RViz ellipsoid of ~markers; its largest semi-axis is `bound`).
+struct ConfidenceEllipsoid {
+  Mat3 axes = Mat3::Identity();      ///< columns: the principal axes, a proper rotation (det +1)
+  Vec3 semi_axes = Vec3::Zero();     ///< along those columns (m or rad), ascending
+};
+ConfidenceEllipsoid confidenceEllipsoid(const Mat3& Sigma, double confidence);
+
 /// Everything a query reports at a point q (given in the source frame) of T_target_source.
 struct PointErrorReport {
   UncertainPoint point;     ///< the point in the target frame, its covariance and per-axis worst case

@@ -56,6 +56,7 @@
 // the gates are the angular spread and the condition number; tip_covariance is the accuracy figure.
 #pragma once
 
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -122,6 +123,34 @@ PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& T_tracker_
 /// Median of the chi distribution with 3 degrees of freedom, sqrt of the chi-square(3) median (1.5381722...),
 /// computed once by Newton's method on its CDF erf(x / sqrt 2) - sqrt(2 / pi) x exp(-x^2 / 2) = 1/2.
 double chi3Median();
+
+/// A live pivot collection: the tool's accepted tracker poses between START and STOP (thread-safe; the tracker
+/// thread adds, services start, read and stop). At most max_poses are kept (the oldest are dropped, counted).
+class PivotCollector {
+ public:
+  static constexpr std::size_t kDefaultMaxPoses = 100000;
+  explicit PivotCollector(std::size_t max_poses = kDefaultMaxPoses) : max_poses_(max_poses) {}
+
+  /// Starts collecting poses of `tool`; InvalidInputError when a collection is already running.
+  void start(const std::string& tool);
+  /// Adds a pose when a collection of `tool` is running (cheap no-op otherwise).
+  void add(const std::string& tool, const RigidPose& T_tracker_tool);
+  /// The poses so far, leaving the collection running; InvalidInputError when none of `tool` is running.
+  std::vector<RigidPose> snapshot(const std::string& tool) const;
+  /// Stops and returns the poses; InvalidInputError when none of `tool` is running.
+  std::vector<RigidPose> stop(const std::string& tool);
+  bool running() const;
+  std::size_t dropped() const;
+
+ private:
+  void requireRunning(const std::string& tool) const;
+  mutable std::mutex mutex_;
+  std::size_t max_poses_;
+  bool running_ = false;
+  std::string tool_;
+  std::vector<RigidPose> poses_;
+  std::size_t dropped_ = 0;
+};
 
 /// The static edge tool -> tip from a calibration: T_tool_tip = [I, tip_offset] carrying the tip covariance
 /// (internal eta = [alpha; eps] with alpha exactly 0, eps covariance = tip_covariance).

@@ -85,6 +85,10 @@ class TrackedBody {
   /// receives T_tracker_body in metres.
   SampleOutcome ingest(FrameGraph& graph, const TrackerMessage& message, RigidPose* pose = nullptr);
 
+  /// A message the ROS layer refused before the rules (a TransformStamped for another child_frame_id, a PoseArray
+  /// without the body's index): counted as received and rejected with the reason.
+  SampleOutcome refuse(SampleOutcome outcome, const std::string& reason);
+
   /// The driver's latest RMS marker-fit residual (m), from fit_error_topic. NaN/negative values are ignored.
   void setFitError(double rms);
 

@@ -1,4 +1,4 @@
-// The one place where ROS messages and surgnav core types are converted (CONVENTIONS.md sections 1-4, 6).
+// The one place where ROS messages and surgnav core types are converted (doc/conventions.md sections 1-4, 6).
 //
 // - Units: SI in and out. The only unit change is an explicit `scale` argument (tracker unit -> metres).
 // - Quaternions: messages store (x, y, z, w); the swap to Eigen's (w, x, y, z) goes through
@@ -16,6 +16,7 @@
 #include <vector>
 
 #include <boost/array.hpp>
+#include <diagnostic_msgs/DiagnosticStatus.h>
 #include <geometry_msgs/Point.h>
 #include <geometry_msgs/Pose.h>
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
@@ -27,10 +28,14 @@
 
 #include "surgnav/CalibratePivot.h"
 #include "surgnav/ErrorBound.h"
+#include "surgnav/FrameStatus.h"
 #include "surgnav/LookupPose.h"
 #include "surgnav/RegisterPoints.h"
+#include "surgnav/core/calibration_store.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_graph.h"
+#include "surgnav/core/static_edge.h"
+#include "surgnav/core/tracked_body.h"
 #include "surgnav/core/pivot_calibration.h"
 #include "surgnav/core/registration.h"
 #include "surgnav/core/types.h"
@@ -48,12 +53,7 @@ Quat toEigen(const geometry_msgs::Quaternion& q);
 /// Eigen quaternion -> message (x, y, z, w) (not normalised).
 geometry_msgs::Quaternion toQuaternionMsg(const Quat& q);
 
-// ----- rigid transforms -----
-struct RigidPose {
-  Mat3 R = Mat3::Identity();
-  Vec3 t = Vec3::Zero();  ///< m
-};
-
+// ----- rigid transforms (surgnav::RigidPose, types.h) -----
 /// Validated, normalised unit quaternion from a message: finite, | |q| - 1 | <= unit_tolerance, else
 /// InvalidInputError "<what>: <field> quaternion norm 0.5 differs from 1 by more than 0.01".
 Quat toUnitQuaternion(const geometry_msgs::Quaternion& q, const std::string& what, const std::string& field,
@@ -70,6 +70,10 @@ RigidPose toRigid(const geometry_msgs::Transform& tf, const std::string& what, d
 /// R must be a rotation (its quaternion is taken with w >= 0); no unit change.
 geometry_msgs::Pose toPoseMsg(const Mat3& R, const Vec3& t);
 geometry_msgs::Transform toTransformMsg(const Mat3& R, const Vec3& t);
+/// The same numbers as a Pose (translation -> position, rotation -> orientation), unvalidated.
+geometry_msgs::Pose toPoseMsg(const geometry_msgs::Transform& tf);
+/// True when every position and orientation component is finite.
+bool allFinite(const geometry_msgs::Pose& pose);
 
 // ----- covariances (row-major, public message convention both sides) -----
 Mat6 toMat6(const boost::array<double, 36>& a);
@@ -100,29 +104,60 @@ UncertainTransform toUncertainTransform(const geometry_msgs::Transform& tf, cons
                                         const std::optional<Vec6>& bounds = std::nullopt,
                                         double bound_sigmas = kDefaultBoundSigmas, double unit_tolerance = 1e-2);
 
+/// A static edge T_parent_child from a service request: the transform validated (toRigid, unit_tolerance), the
+/// covariance (message convention) and bounds (all zero = none) copied; the write path validates the rest.
+StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const geometry_msgs::Transform& tf,
+                        const boost::array<double, 36>& covariance, const boost::array<double, 6>& bounds,
+                        const std::string& what, double unit_tolerance = 1e-2);
+/// A static edge from an UncertainTransform (its message covariance; bounds from its sources are not kept).
+StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
+                        const Provenance& provenance);
+/// An exact T_parent_child (a tracker sample) as a TransformStamped.
+geometry_msgs::TransformStamped toTransformStamped(const RigidPose& T, const std::string& parent,
+                                                   const std::string& child, const ros::Time& stamp);
+/// T_parent_child of a static edge as a TransformStamped.
+geometry_msgs::TransformStamped toTransformStamped(const StaticEdge& edge, const ros::Time& stamp);
+
+// ----- tracker input -----
+/// The tracker-input view of a message (tracked_body.h): frame_id by pointer (the header must outlive it),
+/// stamp (0 stays exactly 0), the receive time, the pose in the driver's units, the covariance pointer.
+TrackerMessage toTrackerMessage(const std_msgs::Header& header, const geometry_msgs::Pose& pose,
+                                const boost::array<double, 36>* covariance, double receive_time);
+
+// ----- listings and diagnostics -----
+/// One ~list_frames row: the graph's FrameInfo, the body's topic ("" for untracked frames) and the write path's
+/// record of a static edge.
+surgnav::FrameStatus toFrameStatus(const FrameInfo& frame, const std::string& topic, const EdgeRecord& record);
+/// The /diagnostics status of one tracked body.
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& health);
+/// A key/value pair for a DiagnosticStatus.
+diagnostic_msgs::KeyValue keyValue(const std::string& key, const std::string& value);
+
 // ----- time -----
 double toSeconds(const ros::Time& t);
 /// InvalidInputError for NaN/Inf, negative times and times beyond ros::Time's range.
 ros::Time toRosTime(double seconds);
 
 // ----- lookups and error bounds -----
-/// The surgnav/ErrorBound STATUS_* constant for a lookup status (also used for LookupPose.status):
-/// Ok -> OK, Stale -> STALE, Missing -> MISSING, Extrapolation and Gap -> EXTRAPOLATION,
-/// NotConnected -> NOT_CONNECTED, UnknownFrame -> UNKNOWN_FRAME, InvalidArgument -> ERROR.
+/// The surgnav/ErrorBound STATUS_* constant for a lookup status (also used for LookupPose.status and
+/// FrameStatus.status): the core's name (toString(LookupStatus)) where the message has it; Gap ->
+/// EXTRAPOLATION (the time is refused, like an extrapolation; the message says which), InvalidArgument and
+/// NonFinite -> ERROR.
 std::string errorBoundStatus(LookupStatus status);
 
 /// Fills the LookupPose response from a lookup result (success, message, status, transform with
 /// header.frame_id = target, child_frame_id = source, stamp = r.stamp, covariance, point_in_target,
 /// point_covariance, rms, bound, worst_case, rotation_*, confidence, path from target to source).
-/// On failure the numeric fields are left at 0 (the frame ids, status, message and the path walked are set).
-void fillLookupResponse(const FrameGraph& graph, const LookupResult& r, const std::string& target,
-                        const std::string& source, surgnav::LookupPose::Response& res);
+/// On failure the numeric fields are left at 0 (the frame ids, status, message and the path walked are set);
+/// a success with a warning (interpolation across a large rotation) carries it in `message`.
+void fillLookupResponse(const LookupResult& r, const std::string& target, const std::string& source,
+                        surgnav::LookupPose::Response& res);
 
-/// The ErrorBound message of a watch. valid = r.ok(); status/message from r. When not valid, every numeric
-/// field except the configured point_in_source and confidence is 0.
-surgnav::ErrorBound toErrorBound(const FrameGraph& graph, const LookupResult& r, const std::string& watch_name,
-                                 const std::string& target, const std::string& source, const Vec3& point_source,
-                                 double confidence);
+/// The ErrorBound message of a watch. valid = r.ok(); status/message from r; header.stamp = r.stamp (for a
+/// failure the time it was judged at, so stamps keep their order). When not valid, every numeric field except
+/// the configured point_in_source and confidence is 0.
+surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
+                                 const std::string& source, const Vec3& point_source, double confidence);
 
 // ----- registration / pivot calibration -----
 /// success = true, message = the result's warnings joined with "; ", transform and covariance (public

@@ -1,22 +1,28 @@
-// The surgnav node: tracker input, services, published error bounds, tf, diagnostics and persistence,
-// over the ROS-free core (frame graph, registration, pivot calibration).
+// The surgnav node: ROS glue over the core (frame graph, write path, tracker-input rules, registration, pivot
+// calibration): subscriptions, services, published error bounds, tf, diagnostics.
 //
-// Threads: an AsyncSpinner (4 threads) serves tracker callbacks, services and timers concurrently. The frame
-// graph is itself thread-safe (readers do not block each other); the node's own state (counters, watches,
-// live collections, the calibration data) is guarded by the small mutexes below, never held across a
-// graph query or a file write, so a slow service (collect_point waits for data, a save fsyncs) cannot stall
-// tracker input.
+// Threads and queues (so that no service can starve tracking, and no watch publishes out of order):
+// - the tracker queue, one thread: every tracker subscription, the clock timer, the watch timers and the
+//   diagnostics timer. All watch evaluation and publication happens here, in order, so per watch the published
+//   stamps never decrease and a valid message never follows an invalid one computed later. Watch state needs
+//   no lock; no lock is held across a publish.
+// - the service queue (the global queue), two threads: the quick services (lookup, register_points,
+//   calibrate_pivot, set_transform, list_frames, save_calibration, lock).
+// - the long queue, kMaxLongCalls + 1 threads: collect_point (which waits for a still window, at most
+//   kMaxDuration s); a call beyond kMaxLongCalls running at once is refused at once.
+// The frame graph and the write path (CalibrationStore) are thread-safe; the node's own shared state is the
+// pivot collector (thread-safe) and counters (atomics).
 #pragma once
 
 #include <atomic>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <string>
 #include <vector>
 
-#include <diagnostic_msgs/DiagnosticArray.h>
+#include <ros/callback_queue.h>
 #include <ros/ros.h>
+#include <std_srvs/SetBool.h>
 #include <std_srvs/Trigger.h>
 #include <tf2_ros/static_transform_broadcaster.h>
 #include <tf2_ros/transform_broadcaster.h>
@@ -27,48 +33,52 @@
 #include "surgnav/LookupPose.h"
 #include "surgnav/RegisterPoints.h"
 #include "surgnav/SetTransform.h"
-#include "surgnav/core/body_error_model.h"
-#include "surgnav/core/calibration_file.h"
+#include "surgnav/core/calibration_store.h"
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/pivot_calibration.h"
 #include "surgnav/core/scene_config.h"
+#include "surgnav/core/tracked_body.h"
 
 namespace surgnav {
 
 class NavigationNode {
  public:
+  /// Largest number of poses, points, weights or targets in one request.
+  static constexpr std::size_t kMaxRequestItems = 100000;
+  /// Longest wait of a service (collect_point duration and timeout), s.
+  static constexpr double kMaxDuration = 60.0;
+  /// Long services (collect_point) running at once.
+  static constexpr int kMaxLongCalls = 4;
+
   NavigationNode(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~NavigationNode();
 
   /// Loads and validates the scene and the calibration file, builds the graph, advertises everything.
-  /// Throws surgnav::ConfigError (naming the entry or file) on a bad configuration: main() exits non-zero.
+  /// Throws surgnav::ConfigError (naming the entry or file) on a bad scene: main() exits non-zero. A stored
+  /// calibration that does not fit the scene does not stop the node (it is skipped and reported).
   void initialize();
+  /// Starts the three spinners and returns when ROS shuts down.
+  void spin();
 
  private:
-  // Per tracked body: configuration, error model and health counters.
+  template <class Srv>
+  using Event = ros::ServiceEvent<typename Srv::Request, typename Srv::Response>;
+
   struct Body {
-    TrackedBodyConfig config;
-    std::optional<BodyErrorModel> marker_model;  // Markers error model (isotropic FLE: body-frame covariance)
-    bool anisotropic_markers = false;            // per-marker covariances in the tracker frame: refit per pose
-    ros::Subscriber subscriber;
-    std::atomic<std::uint64_t> received{0}, accepted{0}, rejected_nan{0}, rejected_quaternion{0},
-        rejected_frame_id{0}, rejected_stamp{0}, rejected_other{0}, missing_reports{0};
-    std::mutex mutex;              // guards the fields below
-    std::string last_rejection;    // reason of the latest rejected message (for diagnostics)
-    std::vector<double> recent_stamps;  // for the rate estimate
+    explicit Body(const TrackedBodyConfig& config) : input(config) {}
+    TrackedBody input;
+    FrameId frame = kNoFrame;
+    ros::Subscriber subscriber, fit_error_subscriber;
   };
+  // Touched only by the tracker thread.
   struct Watch {
     WatchConfig config;
     ros::Publisher pose_publisher;
-    std::mutex mutex;
-    std::vector<std::string> last_path;  // frames of the chain at the last evaluation
+    LookupResult result;             // reused: no allocation per evaluation
+    std::vector<FrameId> last_path;  // the chain at the last successful evaluation
     bool published = false, last_valid = false;
+    std::string last_status;
     double last_stamp = -1.0;
-  };
-  // A live pivot collection.
-  struct PivotCollection {
-    std::string tool;
-    std::vector<ToolPose> poses;
-    double last_stamp = 0.0;
   };
 
   // Start-up (navigation_node.cpp)
@@ -78,62 +88,53 @@ class NavigationNode {
 
   // Tracker input (tracker_input.cpp)
   void subscribeBodies();
-  void onPose(Body& body, const std_msgs::Header& header, const geometry_msgs::Pose& pose,
-              const boost::array<double, 36>* covariance);
-  void reject(Body& body, std::atomic<std::uint64_t>& counter, const std::string& reason);
-  /// Warns once per backwards time jump (the graph cleared its tracked buffers).
-  void noteInsertResult(InsertResult result);
-  /// Re-evaluates and publishes the watches whose chain holds `frame` (on_update watches).
-  void onFrameUpdated(const std::string& frame);
+  void onTrackerMessage(Body& body, const std_msgs::Header& header, const geometry_msgs::Pose& pose,
+                        const boost::array<double, 36>* covariance);
+  /// Follows the ROS clock (sim time under playback); warns once per backwards time jump.
+  void followClock();
+  /// Re-evaluates and publishes the on_update watches whose chain holds `frame`.
+  void onFrameUpdated(FrameId frame);
 
-  // Publishing (publishers.cpp)
-  /// Evaluates a watch at the latest common time. Publishes when `publish` is true, or when its validity
-  /// changed since the last publication (a body went stale between samples).
+  // Watches and publishers (publishers.cpp)
+  /// Evaluates a watch at the latest common time. Publishes when `publish` is true, or when its validity or
+  /// status changed since the last publication (a body went stale between samples).
   void evaluateWatch(Watch& watch, bool publish);
-  void publishStaticTransforms();
-  void publishMarkers(const Watch& watch, const LookupResult& result);
+  void publishStaticTransforms(const std::vector<StaticEdge>& edges);
+  void publishMarkers(const Watch& watch);
   void publishDiagnostics();
 
   // Services (services.cpp)
   bool onLookup(LookupPose::Request& req, LookupPose::Response& res);
-  bool onRegisterPoints(RegisterPoints::Request& req, RegisterPoints::Response& res);
-  bool onCalibratePivot(CalibratePivot::Request& req, CalibratePivot::Response& res);
+  bool onRegisterPoints(Event<RegisterPoints>& event);
+  bool onCalibratePivot(Event<CalibratePivot>& event);
   bool onCollectPoint(CollectPoint::Request& req, CollectPoint::Response& res);
-  bool onSetTransform(SetTransform::Request& req, SetTransform::Response& res);
+  bool onSetTransform(Event<SetTransform>& event);
   bool onListFrames(ListFrames::Request& req, ListFrames::Response& res);
-  bool onSaveCalibration(std_srvs::Trigger::Request& req, std_srvs::Trigger::Response& res);
-
-  // Static edges and persistence (persistence.cpp)
-  /// Creates or replaces the static edge parent -> child in the graph (TreeStructureError for a tracked
-  /// child, a loop, or a second parent when `allow_reparent` is false), republishes /tf_static, and when
-  /// `store` persists it. Returns a note for the service message.
-  std::string storeStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                              const std::optional<Vec6>& bounds, const CalibrationProvenance& provenance,
-                              bool store);
-  std::string saveCalibration();
+  bool onSaveCalibration(Event<std_srvs::Trigger>& event);
+  bool onLock(Event<std_srvs::SetBool>& event);
+  /// The write path; throws (the message) when the write is refused.
+  std::string write(const std::string& service, const std::string& caller, const StaticEdge& edge, bool store);
 
   ros::NodeHandle nh_, pnh_;
+  ros::CallbackQueue tracker_queue_, long_queue_;
+  ros::NodeHandle tracker_nh_, tracker_pnh_, long_pnh_;  // nh_/pnh_ on those queues
   SceneConfig scene_;
   std::string calibration_path_;
   std::unique_ptr<FrameGraph> graph_;
+  std::unique_ptr<CalibrationStore> store_;
   std::vector<std::unique_ptr<Body>> bodies_;
   std::vector<std::unique_ptr<Watch>> watches_;
-
-  std::mutex calibration_mutex_;   // guards calibration_data_ and serialises saves
-  CalibrationData calibration_data_;
-
-  std::mutex pivot_mutex_;
-  std::optional<PivotCollection> pivot_collection_;
+  PivotCollector pivot_;
+  std::atomic<int> long_calls_{0};
+  std::uint64_t reported_time_jumps_ = 0;  // tracker thread
 
   ros::Publisher error_bounds_publisher_, markers_publisher_, diagnostics_publisher_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
-  std::unique_ptr<tf2_ros::StaticTransformBroadcaster> tf_static_broadcaster_;
+  std::unique_ptr<tf2_ros::StaticTransformBroadcaster> tf_static_broadcaster_;  // used under the store's lock
   std::vector<ros::ServiceServer> services_;
   ros::Timer clock_timer_, diagnostics_timer_;
   std::vector<ros::Timer> watch_timers_;
-  std::uint64_t reported_time_jumps_ = 0;
-  std::mutex time_jump_mutex_;
-  double pivot_max_gap_ = 0.0;
+  std::vector<ros::Subscriber> array_subscribers_;  // PoseArray topics shared by several bodies
 };
 
 }  // namespace surgnav

@@ -1,0 +1,65 @@
+// The still window of collect_point (still_window.h) and the live pivot collection (PivotCollector).
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/pivot_calibration.h"
+#include "surgnav/core/still_window.h"
+
+using namespace surgnav;
+
+TEST(StillWindow, CompletesAfterTheDurationOfStillSamplesAndAverages) {
+  StillWindow w(1.0, 0.5e-3);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0.0, 0.05e-3);
+  const Mat3 C = Mat3::Identity() * 1e-8;
+  Vec3 sum = Vec3::Zero();
+  int n = 0;
+  bool complete = false;
+  for (int k = 0; k <= 100 && !complete; ++k) {
+    const Vec3 x = Vec3(0.1, 0.2, 0.3) + Vec3(g(rng), g(rng), g(rng));
+    complete = w.add(0.01 * k, x, C);
+    sum += x;
+    ++n;
+  }
+  ASSERT_TRUE(complete);
+  const StillWindow::Average a = w.average();
+  EXPECT_EQ(a.samples, static_cast<std::size_t>(n));
+  EXPECT_NEAR(a.last_stamp - a.first_stamp, 1.0, 1e-9);
+  EXPECT_LT((a.mean - sum / n).norm(), 1e-15);
+  // The per-sample covariance is kept whole; the scatter of the mean is added.
+  EXPECT_GE(a.covariance(0, 0), C(0, 0));
+  EXPECT_LT(a.covariance(0, 0), C(0, 0) + 1e-9);
+}
+
+TEST(StillWindow, MotionBreaksTheWindowAndResetStartsOver) {
+  StillWindow w(0.5, 0.5e-3);
+  for (int k = 0; k < 40; ++k) w.add(0.01 * k, Vec3(0.001 * k, 0, 0), Mat3::Zero());  // 1 mm per sample
+  EXPECT_FALSE(w.complete());
+  EXPECT_LE(w.size(), 1u);
+  for (int k = 40; k < 100; ++k) w.add(0.01 * k, Vec3(0.04, 0, 0), Mat3::Zero());
+  EXPECT_TRUE(w.complete());
+  w.reset();
+  EXPECT_FALSE(w.complete());
+  EXPECT_THROW(w.average(), InvalidInputError);
+  EXPECT_THROW(StillWindow(0.0, 1e-3), InvalidInputError);
+  EXPECT_THROW(StillWindow(1.0, -1.0), InvalidInputError);
+}
+
+TEST(PivotCollector, CollectsOnlyItsToolBetweenStartAndStop) {
+  PivotCollector c(3);
+  c.add("pointer", RigidPose{});  // not running: ignored
+  EXPECT_THROW(c.snapshot("pointer"), InvalidInputError);
+  c.start("pointer");
+  EXPECT_THROW(c.start("probe"), InvalidInputError);
+  for (int k = 0; k < 5; ++k) c.add("pointer", RigidPose{Mat3::Identity(), Vec3(k, 0, 0)});
+  c.add("probe", RigidPose{});
+  EXPECT_EQ(c.snapshot("pointer").size(), 3u);  // capped: the oldest dropped
+  EXPECT_EQ(c.dropped(), 2u);
+  EXPECT_THROW(c.stop("probe"), InvalidInputError);
+  const std::vector<RigidPose> poses = c.stop("pointer");
+  ASSERT_EQ(poses.size(), 3u);
+  EXPECT_EQ(poses.front().t.x(), 2.0);
+  EXPECT_FALSE(c.running());
+}
