@@ -18,7 +18,6 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
-#include "surgnav/core/frame_name.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/core/yaml_reader.h"
@@ -58,10 +57,9 @@ std::string entryName(const StaticEdge& e) { return "entry '" + e.parent + " -> 
 void validateEntry(const StaticEdge& e, const std::string& where, const YamlReader& in,
                    const YAML::Node& at = YAML::Node()) {
   const std::string name = where.empty() ? entryName(e) : where;
-  for (const auto& [frame, field] : {std::pair<const std::string*, const char*>{&e.parent, "parent"}, {&e.child, "child"}}) {
-    const std::string problem = frameNameProblem(*frame);
-    if (!problem.empty()) in.fail(name, std::string(field) + " frame name '" + *frame + "' " + problem, at);
-  }
+  // Frame names are checked by the write path (calibration_store.h), not here: a file written by an older build
+  // with a name the rules now refuse must still load, so that its other entries apply and that one is skipped.
+  if (e.parent.empty() || e.child.empty()) in.fail(name, "parent and child must be non-empty", at);
   if (e.parent == e.child) in.fail(name, "parent and child are the same frame", at);
   if (e.placeholder) in.fail(name, "a placeholder cannot be stored (it stands for a missing calibration)", at);
   try {
