@@ -7,6 +7,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/point_set.h"
 #include "surgnav/core/rotation.h"
 
 namespace surgnav {
@@ -18,27 +19,13 @@ void checkLayout(const std::vector<Vec3>& b, double collinearity_limit, BodyErro
     throw DegenerateInputError("marker body needs at least 3 markers, got " + std::to_string(b.size()));
   }
   if (!(collinearity_limit >= 0.0)) throw InvalidInputError("collinearity_limit must be >= 0");
-  Vec3 c = Vec3::Zero();
   for (std::size_t k = 0; k < b.size(); ++k) {
     if (!b[k].allFinite()) throw InvalidInputError("marker " + std::to_string(k) + " is not finite");
-    c += b[k];
   }
-  c /= static_cast<double>(b.size());
-  Mat3 S = Mat3::Zero();
-  for (const Vec3& p : b) S += (p - c) * (p - c).transpose();
-  S /= static_cast<double>(b.size());
-  Eigen::SelfAdjointEigenSolver<Mat3> eig(S);
-  for (int k = 0; k < 3; ++k) m.principal_spreads(k) = std::sqrt(std::max(eig.eigenvalues()(2 - k), 0.0));
-  m.centroid = c;
-  if (!(m.principal_spreads(0) > 0.0)) {
-    throw DegenerateInputError("markers coincident: first principal spread 0 m");
-  }
-  const double ratio = m.principal_spreads(1) / m.principal_spreads(0);
-  if (ratio < collinearity_limit) {
-    std::ostringstream s;
-    s << "markers collinear: second principal spread " << ratio << " of the first, limit " << collinearity_limit;
-    throw DegenerateInputError(s.str());
-  }
+  const PrincipalLayout L = principalLayout(b);
+  m.principal_spreads = L.spreads;
+  m.centroid = L.centroid;
+  checkNotDegenerate(L, "markers", collinearity_limit);
 }
 
 // Inverse of a symmetric positive definite 6x6 by eigen-decomposition; refuses a (near-)singular one.

@@ -1,5 +1,7 @@
 #include "surgnav/core/registration.h"
 
+#include "surgnav/core/point_set.h"
+
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -28,47 +30,8 @@ const char* toString(FleSource s) {
 
 namespace {
 
-struct Layout {
-  Vec3 centroid;
-  Vec3 spreads;  // sqrt of eigenvalues of the centred second moment, descending
-  Mat3 axes;     // columns, matching spreads
-  Vec3 eigenvalues;
-};
-
-Layout principalLayout(const std::vector<Vec3>& pts) {
-  Layout L;
-  L.centroid.setZero();
-  for (const Vec3& p : pts) L.centroid += p;
-  L.centroid /= static_cast<double>(pts.size());
-  Mat3 S = Mat3::Zero();
-  for (const Vec3& p : pts) {
-    const Vec3 d = p - L.centroid;
-    S.noalias() += d * d.transpose();
-  }
-  S /= static_cast<double>(pts.size());
-  Eigen::SelfAdjointEigenSolver<Mat3> eig(S);
-  for (int k = 0; k < 3; ++k) {
-    L.eigenvalues(k) = std::max(eig.eigenvalues()(2 - k), 0.0);
-    L.spreads(k) = std::sqrt(L.eigenvalues(k));
-    L.axes.col(k) = eig.eigenvectors().col(2 - k);
-  }
-  return L;
-}
-
-void checkLayout(const Layout& L, const std::string& which, const RegistrationOptions& o) {
-  if (!(L.spreads(0) >= o.coincidence_limit)) {
-    std::ostringstream s;
-    s << which << " fiducials coincident: first principal spread " << L.spreads(0) << " m, limit "
-      << o.coincidence_limit << " m";
-    throw DegenerateInputError(s.str());
-  }
-  const double ratio = L.spreads(1) / L.spreads(0);
-  if (ratio < o.collinearity_limit) {
-    std::ostringstream s;
-    s << which << " fiducials collinear: second principal spread " << ratio << " of the first, limit "
-      << o.collinearity_limit;
-    throw DegenerateInputError(s.str());
-  }
+void checkLayout(const PrincipalLayout& L, const std::string& which, const RegistrationOptions& o) {
+  checkNotDegenerate(L, which + " fiducials", o.collinearity_limit, o.coincidence_limit);
 }
 
 void checkPoints(const std::vector<Vec3>& pts, const std::string& what) {
@@ -135,7 +98,7 @@ double predictTreRmsFwm(const std::vector<Vec3>& moving_points, double fle_rms, 
     throw DegenerateInputError("TRE prediction needs at least 3 fiducials, got " +
                                std::to_string(moving_points.size()));
   }
-  const Layout L = principalLayout(moving_points);
+  const PrincipalLayout L = principalLayout(moving_points);
   checkLayout(L, "moving", RegistrationOptions());
   const Vec3 r = target_moving - L.centroid;
   double sum = 0.0;
@@ -201,8 +164,8 @@ RegistrationResult registerPoints(const RegistrationProblem& P, const Registrati
   }
 
   RegistrationResult res;
-  const Layout Lm = principalLayout(P.moving_points);
-  const Layout Lf = principalLayout(P.fixed_points);
+  const PrincipalLayout Lm = principalLayout(P.moving_points);
+  const PrincipalLayout Lf = principalLayout(P.fixed_points);
   checkLayout(Lm, "moving", opt);
   checkLayout(Lf, "fixed", opt);
   res.principal_spreads = Lm.spreads;
@@ -234,13 +197,7 @@ RegistrationResult registerPoints(const RegistrationProblem& P, const Registrati
   for (std::size_t i = 0; i < n; ++i) {
     Hc.noalias() += w(i) * (P.moving_points[i] - cx) * (P.fixed_points[i] - cy).transpose();
   }
-  Eigen::JacobiSVD<Mat3> svd(Hc, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  // y = R x: R = V S U^T with Hc = U Sigma V^T.
-  const double d = (svd.matrixV() * svd.matrixU().transpose()).determinant();
-  Vec3 Sd(1.0, 1.0, d < 0.0 ? -1.0 : 1.0);
-  res.reflection_corrected = d < 0.0;
-  Mat3 R = svd.matrixV() * Sd.asDiagonal() * svd.matrixU().transpose();
-  R = orthonormalizeSvd(R);
+  Mat3 R = orthonormalizeSvd(arunRotation(Hc, &res.reflection_corrected));
   Vec3 t = cy - R * cx;
 
   // ---- optional anisotropic ML refinement (Gauss-Newton, right perturbation) ----

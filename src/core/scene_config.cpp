@@ -16,6 +16,7 @@
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/core/yaml_reader.h"
+#include "scene_validation.h"
 
 namespace surgnav {
 
@@ -29,28 +30,10 @@ std::string lineSuffix(const YAML::Node& node) {
   return " (line " + std::to_string(node.Mark().line + 1) + ")";
 }
 
-std::string joined(const std::vector<std::string>& items) {
-  std::string out;
-  for (size_t i = 0; i < items.size(); ++i) out += (i ? ", " : "") + items[i];
-  return out;
-}
-
 std::string num(double v) {
   std::ostringstream s;
   s << v;
   return s.str();
-}
-
-bool validWatchName(const std::string& name) {
-  if (name.empty() || !std::isalpha(static_cast<unsigned char>(name.front()))) return false;
-  return std::all_of(name.begin(), name.end(),
-                     [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
-}
-
-bool validIgtlName(const std::string& name) {
-  if (name.empty() || name.size() > kMaxIgtlNameLength) return false;
-  return std::all_of(name.begin(), name.end(),
-                     [](char ch) { return std::isalnum(static_cast<unsigned char>(ch)) || ch == '_'; });
 }
 
 TrackerMessageType parseMessageType(const YamlReader& in, const YAML::Node& node, const std::string& entry) {
@@ -344,209 +327,6 @@ std::string resolveConfigPath(const std::string& path, const std::string& base_d
   return base_dir + "/" + path;
 }
 
-namespace {
-
-/// Declared frame list entry before resolution (for the consistency checks).
-struct DeclaredFrame {
-  std::string name;
-  std::string parent;
-  std::string entry;
-};
-
-/// The frame forest: one parent per child, known parents, no loops; rebuilds s.frames in tree order and returns
-/// the set of known frames.
-std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>& declared, const YamlReader& in) {
-  struct Edge {
-    std::string parent;
-    std::string entry;
-    FrameConfig::Kind kind;
-  };
-  std::map<std::string, Edge> edge_of;
-  std::vector<std::string> order;  // declaration order of all frames
-  std::set<std::string> known;
-  auto addKnown = [&](const std::string& f) {
-    if (known.insert(f).second) order.push_back(f);
-  };
-  auto checkName = [&](const std::string& entry, const std::string& name, const char* what) {
-    const std::string problem = frameNameProblem(name);
-    if (!problem.empty()) in.fail(entry, std::string("invalid ") + what + " name '" + name + "': " + problem);
-  };
-  std::map<std::string, std::string> declared_entry;
-  for (const auto& d : declared) {
-    checkName(d.entry, d.name, "frame");
-    if (declared_entry.count(d.name)) in.fail(d.entry, "duplicate frame '" + d.name + "'");
-    declared_entry[d.name] = d.entry;
-    addKnown(d.name);
-  }
-  auto addEdge = [&](const std::string& parent, const std::string& child, const std::string& entry,
-                     FrameConfig::Kind kind) {
-    checkName(entry, child, "frame");
-    checkName(entry, parent, "parent frame");
-    if (parent == child) in.fail(entry, "frame '" + child + "' cannot be its own parent (loop)");
-    auto it = edge_of.find(child);
-    if (it != edge_of.end()) {
-      in.fail(entry, "frame '" + child + "' already has parent '" + it->second.parent + "' (" + it->second.entry +
-                         "); a second parent '" + parent + "' is refused (duplicate frame)");
-    }
-    edge_of[child] = Edge{parent, entry, kind};
-    addKnown(child);
-  };
-  for (const auto& b : s.tracked_bodies) addEdge(b.parent, b.frame, "tracked body '" + b.frame + "'", FrameConfig::Kind::Tracked);
-  for (const auto& e : s.static_edges)
-    addEdge(e.parent, e.child, "static edge '" + e.parent + " -> " + e.child + "'", FrameConfig::Kind::Static);
-
-  for (const auto& [child, edge] : edge_of) {
-    if (!known.count(edge.parent)) {
-      in.fail(edge.entry, "unknown parent '" + edge.parent + "' (known frames: " + joined(order) + ")");
-    }
-  }
-  for (const auto& d : declared) {
-    auto it = edge_of.find(d.name);
-    if (!d.parent.empty()) {
-      if (it == edge_of.end()) {
-        in.fail(d.entry, "parent '" + d.parent + "' declared but no tracked body or static edge defines T_" +
-                             d.parent + "_" + d.name);
-      }
-      if (it->second.parent != d.parent) in.fail(d.entry, "parent '" + d.parent + "' disagrees with " + it->second.entry);
-    }
-  }
-  // Loops: walk up from every frame.
-  for (const auto& f : order) {
-    std::vector<std::string> chain{f};
-    std::string cur = f;
-    while (edge_of.count(cur)) {
-      cur = edge_of[cur].parent;
-      if (std::find(chain.begin(), chain.end(), cur) != chain.end()) {
-        chain.push_back(cur);
-        std::string text;
-        for (size_t i = 0; i < chain.size(); ++i) text += (i ? " -> " : "") + chain[i];
-        in.fail(edge_of[f].entry, "closes a loop (" + text + ")");
-      }
-      chain.push_back(cur);
-    }
-  }
-  // Tree order: roots in declaration order, each followed by its subtree (depth first).
-  std::map<std::string, std::vector<std::string>> children;
-  for (const auto& f : order)
-    if (edge_of.count(f)) children[edge_of[f].parent].push_back(f);
-  s.frames.clear();
-  std::vector<std::string> stack;
-  for (auto it = order.rbegin(); it != order.rend(); ++it)
-    if (!edge_of.count(*it)) stack.push_back(*it);
-  while (!stack.empty()) {
-    const std::string f = stack.back();
-    stack.pop_back();
-    FrameConfig fc;
-    fc.name = f;
-    if (edge_of.count(f)) {
-      fc.parent = edge_of[f].parent;
-      fc.kind = edge_of[f].kind;
-    }
-    s.frames.push_back(fc);
-    const auto& ch = children[f];
-    for (auto it = ch.rbegin(); it != ch.rend(); ++it) stack.push_back(*it);
-  }
-  return known;
-}
-
-void checkWatches(const SceneConfig& s, const std::set<std::string>& known, const YamlReader& in) {
-  std::set<std::string> watch_names;
-  for (const auto& w : s.watches) {
-    const std::string entry = "watch '" + w.name + "'";
-    if (!validWatchName(w.name)) in.fail(entry, "invalid watch name (expected [A-Za-z][A-Za-z0-9_]*)");
-    if (!watch_names.insert(w.name).second) in.fail(entry, "duplicate watch name");
-    if (!known.count(w.target)) in.fail(entry, "unknown target frame '" + w.target + "'");
-    if (!known.count(w.source)) in.fail(entry, "unknown source frame '" + w.source + "'");
-    if (!(w.confidence > 0.0 && w.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + num(w.confidence));
-    if (!w.point.allFinite()) in.fail(entry, "point must be finite");
-    if (!std::isfinite(w.rate) || w.rate < 0.0) in.fail(entry, "rate must be >= 0 Hz, got " + num(w.rate));
-    if (w.mode == WatchMode::Rate && !(w.rate > 0.0)) in.fail(entry, "mode rate needs 'rate' > 0 (Hz)");
-    if (!w.igtl_name.empty() && !validIgtlName(w.igtl_name)) {
-      in.fail(entry, "invalid igtl_name '" + w.igtl_name + "' (" + std::to_string(w.igtl_name.size()) +
-                         " characters; expected 1.." + std::to_string(kMaxIgtlNameLength) + " of [A-Za-z0-9_])");
-    }
-  }
-}
-
-/// Edge values (re-checked here so that a scene modified in code is checked too).
-void checkValues(const SceneConfig& s, const YamlReader& in) {
-  for (const auto& b : s.tracked_bodies) {
-    const std::string entry = "tracked body '" + b.frame + "'";
-    if (b.topic.empty()) in.fail(entry, "missing required key 'topic'");
-    if (!std::isfinite(b.max_age) || !(b.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s, got " + num(b.max_age));
-    if (!std::isfinite(b.unit_scale) || !(b.unit_scale > 0.0))
-      in.fail(entry, "unit_scale must be > 0, got " + num(b.unit_scale));
-    if (!std::isfinite(b.max_distance) || !(b.max_distance > 0.0))
-      in.fail(entry, "max_distance must be > 0 m, got " + num(b.max_distance));
-    if (b.message_type == TrackerMessageType::PoseArray && b.index < 0)
-      in.fail(entry, "message_type PoseArray needs 'index' >= 0");
-    try {
-      checkCovariance(b.error_model.covariance, "error_model covariance");
-    } catch (const InvalidInputError& e) {
-      in.fail(entry, std::string("bad covariance: ") + e.what());
-    }
-    if (b.error_model.type == BodyErrorModelType::Fixed && b.error_model.covariance.isZero(0.0)) {
-      in.fail(entry, "error_model fixed has a zero covariance: a tracked pose is never exact (its bound would be 0); "
-                     "give sigmas > 0 or use type markers");
-    }
-    if (b.error_model.type == BodyErrorModelType::Message &&
-        b.message_type != TrackerMessageType::PoseWithCovarianceStamped)
-      in.fail(entry, "error_model type message needs message_type PoseWithCovarianceStamped");
-    if (b.error_model.type == BodyErrorModelType::Markers &&
-        (b.error_model.markers.size() < 3 || b.error_model.marker_covariances.size() != b.error_model.markers.size()))
-      in.fail(entry, "error_model markers needs >= 3 markers, each with a covariance");
-  }
-  for (const auto& e : s.static_edges) {
-    const std::string entry = "static edge '" + e.parent + " -> " + e.child + "'";
-    try {
-      checkRotation(e.rotation, "rotation");
-      checkFinite(e.translation, "translation");
-      checkCovariance(e.covariance, "covariance");
-      if (e.bounds) {
-        checkFinite(*e.bounds, "bounds");
-        if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-      }
-    } catch (const InvalidInputError& ex) {
-      in.fail(entry, ex.what());
-    }
-  }
-  if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + num(s.bound_sigmas));
-  const auto& ip = s.interpolation;
-  auto positive = [&](double v, const char* what, bool allow_zero) {
-    if (!std::isfinite(v) || v < 0.0 || (!allow_zero && v == 0.0)) {
-      in.fail("interpolation", std::string(what) + (allow_zero ? " must be >= 0" : " must be > 0") + ", got " + num(v));
-    }
-  };
-  positive(ip.max_gap, "max_gap (s)", false);
-  positive(ip.extrapolation_tolerance, "extrapolation_tolerance (s)", true);
-  positive(ip.max_rotation_warning, "max_rotation_warning (rad)", false);
-  positive(ip.buffer_duration, "buffer_duration (s)", false);
-  positive(ip.future_tolerance, "future_tolerance (s)", true);
-  positive(ip.time_jump_tolerance, "time_jump_tolerance (s)", true);
-}
-
-/// Structure and value checks shared by parsing and validateSceneConfig; `declared` are the `frames:` entries.
-void checkStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) {
-  const YamlReader in(s.source_name);
-  const std::set<std::string> known = checkTree(s, declared, in);
-  checkWatches(s, known, in);
-  checkValues(s, in);
-}
-
-}  // namespace
-
-void validateSceneConfig(SceneConfig& scene) {
-  // Frames that are neither root nor child of an edge cannot exist in a SceneConfig built by the parser;
-  // keep explicit roots (frames without an edge) as declared.
-  std::vector<DeclaredFrame> declared;
-  std::set<std::string> children;
-  for (const auto& b : scene.tracked_bodies) children.insert(b.frame);
-  for (const auto& e : scene.static_edges) children.insert(e.child);
-  for (const auto& f : scene.frames)
-    if (!children.count(f.name)) declared.push_back({f.name, "", "frame '" + f.name + "'"});
-  checkStructure(scene, declared);
-}
-
 SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name, const std::string& base_dir) {
   const YamlReader in(source_name);
   SceneConfig s;
@@ -582,7 +362,7 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
   s.bound_sigmas = in.number(root, "bound_sigmas", "top level", kDefaultBoundSigmas);
   if (!(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
   parseInterpolation(in, root["interpolation"], s.interpolation);
-  checkStructure(s, declared);
+  checkSceneStructure(s, declared);
   return s;
 }
 

@@ -92,13 +92,14 @@ void NavigationNode::onTrackerMessage(Body& body, const std_msgs::Header& header
                                       const boost::array<double, 36>* covariance) {
   followClock();  // a restarting bag is noticed at its first message, not at the next clock tick
   const ros::Time now = ros::Time::now();
-  RigidPose T;
+  RigidPose T_tracker_body;
   const SampleOutcome outcome =
-      body.input.ingest(*graph_, ros_conv::toTrackerMessage(header, pose, covariance, now.toSec()), &T);
+      body.input.ingest(*graph_, ros_conv::toTrackerMessage(header, pose, covariance, now.toSec()), &T_tracker_body);
   if (outcome == SampleOutcome::Accepted) {
     const TrackedBodyConfig& config = body.input.config();
-    pivot_.add(config.frame, T);
-    tf_broadcaster_->sendTransform(ros_conv::toTransformStamped(T, config.parent, config.frame, header.stamp));
+    pivot_.add(config.frame, T_tracker_body);
+    tf_broadcaster_->sendTransform(
+        ros_conv::toTransformStamped(T_tracker_body, config.parent, config.frame, header.stamp));
   }
   if (outcome == SampleOutcome::Accepted || outcome == SampleOutcome::Lost) onFrameUpdated(body.frame);
 }

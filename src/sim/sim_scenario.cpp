@@ -7,6 +7,7 @@
 #include <Eigen/SVD>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/point_set.h"
 #include "surgnav/core/rotation.h"
 
 namespace surgnav::sim {
@@ -360,15 +361,8 @@ MarkerPoseSimulator::MarkerPoseSimulator(const std::vector<Vec3>& markers_body,
     centroid_ += b;
   }
   centroid_ /= static_cast<double>(markers_.size());
-  Mat3 S = Mat3::Zero();
-  for (const Vec3& b : markers_) {
-    centred_.push_back(b - centroid_);
-    S += centred_.back() * centred_.back().transpose();
-  }
-  Eigen::JacobiSVD<Mat3> svd(S);
-  if (!(svd.singularValues()(1) > 1e-8 * svd.singularValues()(0))) {
-    throw DegenerateInputError("marker pose simulator: markers collinear or coincident");
-  }
+  for (const Vec3& b : markers_) centred_.push_back(b - centroid_);
+  checkNotDegenerate(principalLayout(markers_), "marker pose simulator: markers", 1e-4);
   for (std::size_t k = 0; k < markers_.size(); ++k) {
     const Mat3& C = marker_covariances_tracker[k];
     if (!C.allFinite() || (C - C.transpose()).cwiseAbs().maxCoeff() > 1e-12 * std::max(1.0, C.cwiseAbs().maxCoeff())) {
@@ -389,12 +383,8 @@ namespace {
 /// Arun SVD fit from the centred body points c_k, the body centroid and the sums of the measured points:
 /// H = sum c_k y_k^T (= sum c_k (y_k - y_mean)^T since sum c_k = 0).
 RigidPose fitFromSums(const Mat3& H, const Vec3& body_centroid, const Vec3& y_mean) {
-  Eigen::JacobiSVD<Mat3> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Mat3 U = svd.matrixU(), V = svd.matrixV();
-  Mat3 D = Mat3::Identity();
-  if ((V * U.transpose()).determinant() < 0.0) D(2, 2) = -1.0;
   RigidPose T;
-  T.R = V * D * U.transpose();
+  T.R = arunRotation(H);
   T.t = y_mean - T.R * body_centroid;
   return T;
 }

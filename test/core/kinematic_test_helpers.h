@@ -1,5 +1,5 @@
 // Test-side reference implementations for kinematic chains, written from the definitions only
-// (CONVENTIONS.md sections 3 and 8), independent of the chain's propagation code.
+// (doc/conventions.md sections 3 and 8), independent of the chain's propagation code.
 #pragma once
 
 #include <string>

@@ -1,4 +1,4 @@
-// Consistency and verification (CONVENTIONS.md section 8): chi-square quantiles for any small dof, the
+// Consistency and verification (doc/conventions.md section 8): chi-square quantiles for any small dof, the
 // discrepancy test of two estimates of one transform (analytic cases and Monte Carlo: d2 ~ chi2(6), detection of
 // a bump), first-order fusion (analytic, exact and singular cases, Monte Carlo with independent and correlated
 // estimates) and landmark verification.

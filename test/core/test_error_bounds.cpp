@@ -8,7 +8,7 @@
 using namespace surgnav;
 
 TEST(ErrorBounds, ChiSquareQuantileWithThreeDegreesOfFreedom) {
-  EXPECT_NEAR(chi2inv3(0.95), 7.814728, 1e-6);   // CONVENTIONS.md section 4
+  EXPECT_NEAR(chi2inv3(0.95), 7.814728, 1e-6);   // doc/conventions.md section 4
   EXPECT_NEAR(chi2inv3(0.99), 11.344867, 1e-6);  // standard tables
   EXPECT_NEAR(chi2inv3(0.5), 2.365974, 1e-6);
   EXPECT_NEAR(chi2inv3(0.9973), 14.156, 2e-3);

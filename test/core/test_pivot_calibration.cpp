@@ -99,7 +99,7 @@ std::vector<RigidPose> readMatrices(const std::string& path) {
   }
 }
 
-// chi2inv(0.99, 3): the 99 % bound of CONVENTIONS.md section 4 is sqrt(kChi2Inv99_3 * lambda_max(Sigma)).
+// chi2inv(0.99, 3): the 99 % bound of doc/conventions.md section 4 is sqrt(kChi2Inv99_3 * lambda_max(Sigma)).
 constexpr double kChi2Inv99_3 = 11.344867;
 
 double bound99(const Mat3& cov) {

@@ -20,7 +20,7 @@ must have a replay counterpart at the same stamp, every matched pair must agree 
 every replay OK message must exist live, with one documented exception: a stamp that falls in a live "STALE
 gap" (between two live OK messages with STALE published between them). That happens when the tracker stalls
 (CPU load): the samples arrive late in a burst, the node's clock timer has meanwhile advanced the graph clock
-to wall time, and the first late sample is judged older than max_age (correctly, CONVENTIONS.md section 5);
+to wall time, and the first late sample is judged older than max_age (correctly, doc/conventions.md section 5);
 in the replay /clock is sampled by the 20 Hz timer at other instants, so the same sample may be fresh. Such
 stamps are counted and limited to 2 % of the live OK messages."""
 import os

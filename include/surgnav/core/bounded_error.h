@@ -14,7 +14,7 @@
 //     max |y_j| = sum_i |c_ji| b_i       (b_i = eps for dv components, beta for db components).
 // This is the closed-form solution of the per-component linear program of the slides (no LP solver
 // needed). Per-axis bounds are exact for the linearised fit; the norm bound ||c||_2 reported alongside is the
-// conventions' worst_case (CONVENTIONS.md section 4), an upper bound of the largest vector error.
+// conventions' worst_case (doc/conventions.md section 4), an upper bound of the largest vector error.
 // The linearisation holds while the rotation errors stay small (first order, accurate to ~1-2 % up to 0.1 rad).
 #pragma once
 

@@ -1,8 +1,8 @@
 // Catching a wrong error model: redundant estimates of one transform tested against each other (chi-square),
-// fused when they agree, and a tracked tip checked against a known landmark (CONVENTIONS.md section 8,
+// fused when they agree, and a tracked tip checked against a known landmark (doc/conventions.md section 8,
 // "Consistency and verification").
 //
-// Everything here is in the MESSAGE convention of CONVENTIONS.md section 3: an estimate (R, t) of T_a_b with
+// Everything here is in the MESSAGE convention of doc/conventions.md section 3: an estimate (R, t) of T_a_b with
 // covariance C over m = [dt; dtheta] (ROS PoseWithCovariance order) means t* = t + dt, R* = Exp(dtheta) R, both
 // expressed in the parent frame a. Units: m, rad, m^2, rad^2.
 //
@@ -33,7 +33,7 @@ constexpr double kCovarianceRankTolerance = 1e-12;
 /// d2 = +inf; smaller ones are roundoff (1 pm, 1 prad: far below any measurement, far above the roundoff of
 /// transforms within a kilometre).
 constexpr double kNullSpaceTolerance = 1e-12;
-/// Degrees of freedom of the transform discrepancy test (CONVENTIONS.md section 8: chi2inv(confidence, 6)).
+/// Degrees of freedom of the transform discrepancy test (doc/conventions.md section 8: chi2inv(confidence, 6)).
 constexpr int kDiscrepancyDof = 6;
 
 /// z^T C^+ z with the pseudo-inverse and null-space rule of this header: +inf when z leaves the range of C.
@@ -123,7 +123,7 @@ struct LandmarkVerification {
 /// a known landmark position (m) whose own error is isotropic with 3-D RMS landmark_rms (m), covariance
 /// (landmark_rms^2 / 3) I, independent of the measurement. The difference then has covariance
 /// Sigma_d = Sigma_measured + (landmark_rms^2 / 3) I, and bound is the largest semi-axis of its confidence
-/// ellipsoid (a sphere that holds the difference with probability >= confidence; CONVENTIONS.md section 4).
+/// ellipsoid (a sphere that holds the difference with probability >= confidence; doc/conventions.md section 4).
 /// Throws InvalidInputError naming the field: measured, measured covariance, landmark, landmark_rms (NaN, Inf or
 /// negative), confidence (outside (0, 1)).
 LandmarkVerification verifyLandmark(const Vec3& measured, const Mat3& measured_covariance, const Vec3& landmark,

@@ -1,4 +1,4 @@
-// Error bounds at a point and for orientation (CONVENTIONS.md section 4).
+// Error bounds at a point and for orientation (doc/conventions.md section 4).
 //
 //   rms        = sqrt(trace Sigma)                        expected RMS error (the literature's TRE)
 //   bound(c)   = sqrt(chi2inv(c, 3) * lambda_max(Sigma))   largest semi-axis of the c-confidence ellipsoid;

@@ -299,9 +299,16 @@ class FrameGraph {
   /// false when stamp is a backwards jump of the clock (setCurrentTime only)
   bool advanceClock(Stamp stamp);
   void clearBuffersLocked(Stamp new_now);
-  /// One lookup attempt; false when the data moved under a latest query (retry).
+  /// One lookup attempt; false when the data moved under a latest query (retry). (frame_graph_lookup.cpp)
   bool lookupOnce(const std::string& target, const std::string& source, Stamp time, const Vec3& point_source,
                   double confidence, LookupResult& out) const;
+  /// T_parent_child of one edge at t_query into T (or `use` pointing at a static edge); false on failure
+  /// (`out` filled) or when the data moved (`moved`).
+  bool evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp, UncertainTransform& T,
+                          const UncertainTransform*& use, LookupResult& out, bool& moved) const;
+  /// Sets the failure (status, message, stamp = the time judged at, the offending edge); returns true.
+  bool failLookup(LookupResult& out, LookupStatus status, std::string message, FrameId child = kNoFrame) const;
+  std::string edgeNameLocked(FrameId child) const;
 
   FrameGraphConfig config_;
   std::uint64_t serial_;

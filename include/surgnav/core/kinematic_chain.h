@@ -1,4 +1,4 @@
-// Serial kinematic chains read from URDF: the ROS-free core of robot-held tools (CONVENTIONS.md section 8).
+// Serial kinematic chains read from URDF: the ROS-free core of robot-held tools (doc/conventions.md section 8).
 //
 // The chain is the path of joints from root_link down to tip_link. Joint i is the edge
 //   T_parent_child(q) = T_origin * M(q),
@@ -11,8 +11,8 @@
 // Errors of joint i (all optional, zero = exact):
 // - the reading: q* = q + dq, |dq| <= b_q, sigma_position (rad or m) about / along the axis;
 // - the origin: t* = t + dt, R* = Exp(dtheta) R, [dt; dtheta] in the message convention of the PARENT link
-//   (CONVENTIONS.md section 3), sigma_origin over [dx, dy, dz, drx, dry, drz] (m, rad).
-// Bounds default to b = k sigma (k = boundSigmas(), 3 unless set; CONVENTIONS.md section 4). Every joint
+//   (doc/conventions.md section 3), sigma_origin over [dx, dy, dz, drx, dry, drz] (m, rad).
+// Bounds default to b = k sigma (k = boundSigmas(), 3 unless set; doc/conventions.md section 4). Every joint
 // reading and every origin is a separate error source of the returned UncertainTransform, so the chain's
 // linearised worst case sum |J| b is exact over every component, and the covariance is the first-order
 // parametric sensitivity of the chain (errors of different joints independent).
@@ -47,7 +47,7 @@ struct JointLimits {
   double effort = 0.0;    ///< N m or N; 0 when the URDF has no <limit>
 };
 
-/// Error model of one joint (scene key joint_errors, CONVENTIONS.md section 8).
+/// Error model of one joint (scene key joint_errors, doc/conventions.md section 8).
 struct JointErrorModel {
   /// Standard deviation of the reading: rad about the axis (revolute, continuous) or m along it (prismatic).
   /// Must be 0 for a fixed joint.

@@ -18,7 +18,7 @@
 //   unweighted fit with anisotropic FLE):
 //     Cov(eta) = M^-1 (sum_i w_i^2 A_i^T C_i' A_i) M^-1,  M = sum_i w_i A_i^T A_i.
 // The TRE at a target r (moving frame) is x = T r with 3x3 covariance J Cov(eta) J^T, J = R [-skew(r) I]
-// (fixed frame, m^2), and tre_rms = sqrt(trace) (CONVENTIONS.md section 4).
+// (fixed frame, m^2), and tre_rms = sqrt(trace) (doc/conventions.md section 4).
 //
 // FLE: the caller's `fle_rms` (or `fle_covariances`) when given; otherwise estimated from the residuals
 // assuming isotropic, identically distributed FLE: for the unweighted fit <FRE^2> = (1 - 2/N) FLE^2

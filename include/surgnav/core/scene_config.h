@@ -105,7 +105,7 @@ std::string toString(BodyErrorModelType type);
 
 struct BodyErrorModelConfig {
   BodyErrorModelType type = BodyErrorModelType::Fixed;
-  /// Fixed: covariance of T_parent_body in the PUBLIC message convention (CONVENTIONS.md section 3):
+  /// Fixed: covariance of T_parent_body in the PUBLIC message convention (doc/conventions.md section 3):
   /// row-major over [dx, dy, dz, drx, dry, drz], dt and dtheta in the parent (tracker) frame; m^2, m rad, rad^2.
   Mat6 covariance = Mat6::Zero();
   /// Fixed: optional worst-case bounds per component of the same vector (m, rad).

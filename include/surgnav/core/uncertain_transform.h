@@ -6,11 +6,11 @@
 // dT = [Exp(alpha), eps], eta = [alpha; eps] (rotation first), expressed in the CHILD frame b.
 // covariance() is the 6x6 covariance of eta.
 //
-// Public (message) convention, CONVENTIONS.md section 3: m = [dt; dtheta] with t* = t + dt,
+// Public (message) convention, doc/conventions.md section 3: m = [dt; dtheta] with t* = t + dt,
 // R* = Exp(dtheta) R, expressed in the PARENT frame a, ROS PoseWithCovariance order. The two are related by
 // dt = R eps, dtheta = R alpha; toMessageCovariance()/fromMessageCovariance() are the one place that converts.
 //
-// Worst-case bounds (CONVENTIONS.md section 4): every edge that enters a chain is an error source whose
+// Worst-case bounds (doc/conventions.md section 4): every edge that enters a chain is an error source whose
 // components in the message convention are bounded, |m_i| <= b_i. A composed transform keeps, per source,
 // the Jacobian from that source's m to its own eta, so the linearised worst case at any point of the chain
 // is exact (sum of |J| b over every component of every edge), not a box of boxes.

@@ -1,6 +1,6 @@
 // Scripted ground truth of the simulated optical tracker (ROS-free; the ROS node is src/surgnav_sim_tracker.cpp).
 //
-// Frames (default scene, CONVENTIONS.md section 1): tracker, patient_ref, pointer, pointer_tip, us_probe, ct.
+// Frames (default scene, doc/conventions.md section 1): tracker, patient_ref, pointer, pointer_tip, us_probe, ct.
 // The tracker frame follows the NDI Polaris convention: the measurement volume lies along -z, so the patient
 // reference sits about 1.4 m in front of the camera at z ~ -1.4 m. Every body's marker plane faces the camera.
 //
