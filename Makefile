@@ -8,7 +8,9 @@ export PATH := /usr/bin:/bin:$(PATH)
 # The devel space sits beside build/, not inside it: rosrun ignores executables below <package>/build/.
 DEVEL_DIR ?= $(if $(filter $(CURDIR)/build,$(BUILD_DIR)),$(CURDIR)/devel,$(BUILD_DIR)/devel)
 JOBS ?= 2
-WERROR := $(if $(filter true,$(CI)),ON,OFF)
+# CI=true makes warnings errors. Without CI the cached setting is kept, so that `make bench` or `make demo` after a
+# CI-style `make test` does not change a compile flag and rebuild everything (the configure step is idempotent).
+WERROR_FLAG := $(if $(filter true,$(CI)),-DSURGNAV_WERROR=ON,)
 
 .PHONY: test demo bench real-data deps configure build clean
 
@@ -20,7 +22,7 @@ configure: deps
 	@# or python tests run through run_tests cannot import surgnav.msg on a fresh clone.
 	@mkdir -p $(DEVEL_DIR)/lib/python3/dist-packages
 	@cmake -S . -B $(BUILD_DIR) -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX=$(DEVEL_DIR) \
-	  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSURGNAV_WERROR=$(WERROR) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR)-configure.log 2>&1 \
+	  -DCMAKE_BUILD_TYPE=RelWithDebInfo $(WERROR_FLAG) -DCATKIN_ENABLE_TESTING=ON > $(BUILD_DIR)-configure.log 2>&1 \
 	  || { cat $(BUILD_DIR)-configure.log; exit 1; }
 
 build: configure

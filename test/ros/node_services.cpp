@@ -569,6 +569,20 @@ TEST_F(NodeServices, CalibratePivotErrors) {
   EXPECT_FALSE(res.success);
   EXPECT_TRUE(contains(res.message, "poses[5]")) << res.message;
 
+  // store for a tool that is not tracked (the .srv: the tip edge hangs off a tracked tool): refused before any
+  // edge changes, even with good poses.
+  srv.request.poses = pivotPoses(Vec3(0, 0, -0.15), Vec3(0.1, 0.2, -1.0), 20, 3, 0.0);
+  srv.request.tool_frame = "ct";
+  srv.request.tip_frame = "ct_tip";
+  srv.request.store = true;
+  res = call("calibrate_pivot", srv).response;
+  EXPECT_FALSE(res.success);
+  EXPECT_FALSE(res.stored);
+  EXPECT_TRUE(contains(res.message, "'ct' is not a tracked body")) << res.message;
+  srv.request.tool_frame = "pointer";
+  srv.request.tip_frame = "pointer_tip";
+  srv.request.store = false;
+
   // Unknown action.
   srv.request.poses.clear();
   srv.request.action = 7;
