@@ -40,7 +40,7 @@ endif()
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES surgnav_core
+  LIBRARIES surgnav_core surgnav_ros
   CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
                  tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_runtime
   DEPENDS EIGEN3 urdfdom)
@@ -206,5 +206,21 @@ if(benchmark_FOUND)
   endforeach()
 endif()
 
+# ---------------------------------------------------------------------------------------------------
+# Install space (a catkin workspace's `catkin_make install` / `catkin build` with install): libraries,
+# executables, the user-facing python tools, headers, launch files, scenes and docs. Messages and services are
+# installed by generate_messages. scripts/check_install.sh (run by make test) starts navigation.launch from it.
+install(TARGETS surgnav_core surgnav_sim surgnav_ros surgnav_igtl
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_GLOBAL_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
+foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  install(TARGETS ${name} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+endforeach()
+catkin_install_python(PROGRAMS
+  scripts/convert_real_data.py scripts/demo_session.py scripts/plus_landmark_registration.py
+  scripts/igtl_latency_client.py
+  DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
-install(DIRECTORY launch config DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+install(DIRECTORY launch config doc DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

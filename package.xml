@@ -10,6 +10,7 @@
   <license>BSD-3-Clause</license>
 
   <buildtool_depend>catkin</buildtool_depend>
+  <buildtool_depend>cmake</buildtool_depend>
 
   <build_depend>message_generation</build_depend>
   <build_export_depend>message_runtime</build_export_depend>
@@ -41,6 +42,10 @@
   <test_depend>gtest</test_depend>
   <test_depend>benchmark</test_depend>
   <test_depend>orocos_kdl</test_depend>
-  <test_depend>python3-rospy</test_depend>
-  <test_depend>python3-rosbag</test_depend>
+  <!-- the python tools (scripts/) and tests -->
+  <exec_depend>rospy</exec_depend>
+  <exec_depend>python3-rospkg</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 </package>

@@ -23,6 +23,23 @@ import subprocess
 import sys
 from xml.sax.saxutils import escape
 
+# The rosdep key of every Debian package the install list names, for package.xml (`rosdep install --from-paths`
+# in a catkin workspace installs what the Makefile installs). None: no rosdep key exists (said in package.xml).
+ROSDEP_KEYS = {
+    "build-essential": None, "cmake": "cmake", "catkin": "catkin", "ros-core-dev": "roscpp",
+    "libtf2-ros-dev": "tf2_ros", "libtf2-eigen-dev": "tf2_eigen", "libtf2-geometry-msgs-dev": "tf2_geometry_msgs",
+    "librostest-dev": "rostest", "librosbag-dev": "rosbag", "ros-geometry-msgs": "geometry_msgs",
+    "libvisualization-msgs-dev": "visualization_msgs", "libdiagnostic-msgs-dev": "diagnostic_msgs",
+    "libstd-srvs-dev": "std_srvs", "libeigen3-dev": "eigen", "libyaml-cpp-dev": "yaml-cpp",
+    "liburdfdom-dev": "urdfdom", "liborocos-kdl-dev": "orocos_kdl", "libopenigtlink-dev": None,
+    "libgtest-dev": "gtest", "googletest": "gtest", "libbenchmark-dev": "benchmark",
+    "python3-rostest": "rostest", "python3-rosbag": "rosbag", "rosbash": "rosbash", "python3-rospy": "rospy",
+    "python3-rospkg": "python3-rospkg", "python3-std-msgs": "std_msgs", "python3-std-srvs": "std_srvs",
+    "python3-geometry-msgs": "geometry_msgs", "python3-diagnostic-msgs": "diagnostic_msgs",
+    "python3-tf2-msgs": "tf2_msgs", "python3-matplotlib": "python3-matplotlib", "python3-numpy": "python3-numpy",
+    "python3-yaml": "python3-yaml",
+}
+
 ROS_COMMANDS = ["rosrun", "roslaunch", "rostopic", "rosservice", "rosparam", "rosbag", "rostest", "roscore",
                 "rosnode", "rosmsg", "catkin_make"]
 
@@ -262,6 +279,20 @@ def main():
             failures[kind].append("%s '%s' (used by %s) comes from Debian package '%s' (%s), which %s does not "
                                   "list, nor any package it depends on" % (kind[:-1], name, used_by, pkg, path,
                                                                            "scripts/debian_packages.txt"))
+
+    # package.xml declares the rosdep key of every listed package.
+    import xml.etree.ElementTree as ET
+    declared = {e.text.strip() for e in ET.parse(os.path.join(repo, "package.xml")).getroot()
+                if e.tag.endswith("depend") and e.text}
+    failures["rosdep_keys"] = []
+    for p in read_package_list([os.path.join(repo, "scripts/debian_packages.txt")]):
+        if p not in ROSDEP_KEYS:
+            failures["rosdep_keys"].append("listed package '%s' has no rosdep key in scripts/check_deps.py's ROSDEP_KEYS "
+                                           "(add it, and its key to package.xml)" % p)
+        elif ROSDEP_KEYS[p] and ROSDEP_KEYS[p] not in declared:
+            failures["rosdep_keys"].append("package.xml does not declare rosdep key '%s' (Debian package '%s')"
+                                           % (ROSDEP_KEYS[p], p))
+    counts["rosdep_keys"] = len(ROSDEP_KEYS)
 
     imports = python_imports(repo)
     files = module_files(imports.keys(), devel)

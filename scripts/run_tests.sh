@@ -13,5 +13,7 @@ cmake --build "$build_dir" --target tests -- -j"${JOBS:-2}" || { echo "0 passed,
 # is one more test result (check_deps.xml), so a gap fails make test naming the module and the package.
 /usr/bin/python3 "$(dirname "$0")/check_deps.py" "$(dirname "$0")/.." "$devel_dir" --build "$build_dir" \
   --junit "$results/surgnav/check_deps.xml" || true
+# The package from an install space, as a catkin workspace installs it (check_install.sh, one more result).
+bash "$(dirname "$0")/check_install.sh" "$build_dir" "$results/surgnav/install_space.xml" || true
 cmake --build "$build_dir" --target run_tests -- -j1
 /usr/bin/python3 "$(dirname "$0")/test_summary.py" "$results"

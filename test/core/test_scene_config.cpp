@@ -316,3 +316,20 @@ TEST(SceneConfig, ResolvesPaths) {
     EXPECT_EQ(resolveConfigPath("~/x/c.yaml", "/a"), std::string(home) + "/x/c.yaml");
   }
 }
+
+TEST(SceneConfig, EveryShippedSceneParses) {
+  // config/*.yaml are what users start from (the default scene and the driver profiles): all must load.
+  int parsed = 0;
+  for (const char* name : {"default_scene.yaml", "plus_scene.yaml", "ndi_crtk.yaml", "atracsys_crtk.yaml",
+                           "polaris_posearray.yaml"}) {
+    const SceneConfig s = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/" + name);
+    EXPECT_FALSE(s.tracked_bodies.empty()) << name;
+    ++parsed;
+  }
+  EXPECT_EQ(parsed, 5);
+  const SceneConfig polaris = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/polaris_posearray.yaml");
+  EXPECT_EQ(polaris.tracked_bodies[1].message_type, TrackerMessageType::PoseArray);
+  EXPECT_EQ(polaris.tracked_bodies[1].index, 1);
+  const SceneConfig atracsys = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/atracsys_crtk.yaml");
+  EXPECT_EQ(atracsys.tracked_bodies[1].fit_error_topic, "/atracsys/Pointer/registration_error");
+}
