@@ -13,7 +13,7 @@ if(SURGNAV_WERROR)
 endif()
 
 set(SURGNAV_ROS_COMPONENTS
-  roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
+  roscpp std_msgs std_srvs geometry_msgs sensor_msgs visualization_msgs diagnostic_msgs
   tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_generation)
 find_package(catkin REQUIRED COMPONENTS ${SURGNAV_ROS_COMPONENTS})
 find_package(Eigen3 REQUIRED)
@@ -41,7 +41,7 @@ endif()
 catkin_package(
   INCLUDE_DIRS include
   LIBRARIES surgnav_core surgnav_ros
-  CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
+  CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs sensor_msgs visualization_msgs diagnostic_msgs
                  tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_runtime
   DEPENDS EIGEN3 urdfdom)
 

@@ -30,7 +30,7 @@ ROSDEP_KEYS = {
     "libtf2-ros-dev": "tf2_ros", "libtf2-eigen-dev": "tf2_eigen", "libtf2-geometry-msgs-dev": "tf2_geometry_msgs",
     "librostest-dev": "rostest", "librosbag-dev": "rosbag", "ros-geometry-msgs": "geometry_msgs",
     "libvisualization-msgs-dev": "visualization_msgs", "libdiagnostic-msgs-dev": "diagnostic_msgs",
-    "libstd-srvs-dev": "std_srvs", "libeigen3-dev": "eigen", "libyaml-cpp-dev": "yaml-cpp",
+    "libstd-srvs-dev": "std_srvs", "libsensor-msgs-dev": "sensor_msgs", "python3-sensor-msgs": "sensor_msgs", "libeigen3-dev": "eigen", "libyaml-cpp-dev": "yaml-cpp",
     "liburdfdom-dev": "urdfdom", "liborocos-kdl-dev": "orocos_kdl", "libopenigtlink-dev": None,
     "libgtest-dev": "gtest", "googletest": "gtest", "libbenchmark-dev": "benchmark",
     "python3-rostest": "rostest", "python3-rosbag": "rosbag", "rosbash": "rosbash", "python3-rospy": "rospy",

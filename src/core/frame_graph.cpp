@@ -490,12 +490,12 @@ std::vector<FrameInfo> FrameGraph::listFrames() const {
     if (f->kind == EdgeKind::Static || f->kind == EdgeKind::Placeholder) {
       info.provenance = f->description.provenance;
       if (f->kind == EdgeKind::Placeholder) info.status = LookupStatus::Uncalibrated;
-    } else if (f->buffered()) {
+    } else if (f->kind == EdgeKind::Tracked || f->kind == EdgeKind::Joint) {
       BufferFailure bf;
       const BufferStatus st = f->kind == EdgeKind::Tracked ? f->tracked->state(now_stamp, bf)
                                                            : f->joint->jointState(f->joint_index, now_stamp, bf);
       info.status = toLookupStatus(st);
-      if (f->newestStamp(info.newest_stamp)) info.age = now_stamp - info.newest_stamp;
+      if (f->buffered() && f->newestStamp(info.newest_stamp)) info.age = now_stamp - info.newest_stamp;
       if (f->kind == EdgeKind::Tracked) info.sample_count = f->tracked->buffer().counters().count;
     }
     list.push_back(std::move(info));

@@ -24,7 +24,9 @@ struct FrameGraph::Frame {
   std::shared_ptr<JointEdgeSource> joint;
   std::size_t joint_index = 0;
 
-  bool buffered() const { return kind == EdgeKind::Tracked || kind == EdgeKind::Joint; }
+  bool buffered() const {
+    return kind == EdgeKind::Tracked || (kind == EdgeKind::Joint && joint->timeDependent(joint_index));
+  }
   bool newestStamp(Stamp& out) const {
     return kind == EdgeKind::Tracked ? tracked->buffer().newestStamp(out) : joint->newestStamp(out);
   }

@@ -327,14 +327,15 @@ std::string resolveConfigPath(const std::string& path, const std::string& base_d
   return base_dir + "/" + path;
 }
 
-SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name, const std::string& base_dir) {
+SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name, const std::string& base_dir,
+                             const UrdfParamReader& urdf_reader) {
   const YamlReader in(source_name);
   SceneConfig s;
   s.source_name = source_name;
   if (!root.IsDefined() || root.IsNull()) in.fail("", "empty scene");
   in.checkKeys(root, "top level",
-               {"frames", "tracked_bodies", "static_edges", "watches", "calibration_file", "locked", "bound_sigmas",
-                "interpolation"});
+               {"frames", "tracked_bodies", "static_edges", "watches", "kinematic_chains", "calibration_file", "locked",
+                "bound_sigmas", "interpolation"});
 
   std::vector<DeclaredFrame> declared;
   const YAML::Node frames = in.list(root, "frames");
@@ -357,26 +358,39 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
   const YAML::Node watches = in.list(root, "watches");
   for (size_t i = 0; i < watches.size(); ++i) s.watches.push_back(parseWatch(in, watches[i], i));
 
-  s.calibration_file = resolveConfigPath(in.string(root, "calibration_file", "top level", false), base_dir);
-  s.locked = in.boolean(root, "locked", "top level", false);
   s.bound_sigmas = in.number(root, "bound_sigmas", "top level", kDefaultBoundSigmas);
   if (!(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
+  const YAML::Node chains = in.list(root, "kinematic_chains");
+  for (size_t i = 0; i < chains.size(); ++i) {
+    s.kinematic_chains.push_back(parseKinematicChain(in, chains[i], i, base_dir, urdf_reader, s.bound_sigmas));
+    s.static_edges.push_back(s.kinematic_chains.back().attachment);
+  }
+  s.calibration_file = resolveConfigPath(in.string(root, "calibration_file", "top level", false), base_dir);
+  s.locked = in.boolean(root, "locked", "top level", false);
   parseInterpolation(in, root["interpolation"], s.interpolation);
   checkSceneStructure(s, declared);
   return s;
 }
 
 SceneConfig parseSceneConfig(const std::string& yaml_text, const std::string& source_name,
-                             const std::string& base_dir) {
-  return parseSceneConfig(YamlReader(source_name).load(yaml_text), source_name, base_dir);
+                             const std::string& base_dir, const UrdfParamReader& urdf_reader) {
+  return parseSceneConfig(YamlReader(source_name).load(yaml_text), source_name, base_dir, urdf_reader);
 }
 
-SceneConfig loadSceneConfigFile(const std::string& path) {
+const KinematicChainConfig* findKinematicChain(const SceneConfig& scene, const std::string& link) {
+  for (const KinematicChainConfig& c : scene.kinematic_chains) {
+    for (const std::string& l : c.chain->linkNames())
+      if (l == link) return &c;
+  }
+  return nullptr;
+}
+
+SceneConfig loadSceneConfigFile(const std::string& path, const UrdfParamReader& urdf_reader) {
   std::ifstream in(path);
   if (!in) throw ConfigError("scene '" + path + "': cannot open file");
   std::stringstream buf;
   buf << in.rdbuf();
-  return parseSceneConfig(buf.str(), "scene '" + path + "'", dirName(path));
+  return parseSceneConfig(buf.str(), "scene '" + path + "'", dirName(path), urdf_reader);
 }
 
 std::string describeScene(const SceneConfig& s) {
@@ -398,6 +412,8 @@ std::string describeScene(const SceneConfig& s) {
       o << ", max_age " << b->max_age << " s, unit_scale " << b->unit_scale << ", max_distance " << b->max_distance
         << " m";
       if (!b->fit_error_topic.empty()) o << ", fit error " << b->fit_error_topic;
+    } else if (f.kind == FrameConfig::Kind::Joint) {
+      o << " <- " << f.parent << " robot joint (chain " << findKinematicChain(s, f.name)->name << ")";
     } else {
       const auto* e = s.findStaticEdge(f.name);
       o << " <- " << f.parent << " static: t = [" << e->translation.transpose() << "] m, sigma_t = ["
@@ -411,6 +427,11 @@ std::string describeScene(const SceneConfig& s) {
       << "] m, confidence " << w.confidence << ", "
       << (w.mode == WatchMode::OnUpdate ? "on_update" : "rate " + std::to_string(w.rate) + " Hz")
       << (w.igtl_name.empty() ? "" : ", igtl_name " + w.igtl_name) << "\n";
+  }
+  for (const auto& c : s.kinematic_chains) {
+    o << "  kinematic chain " << c.name << ": " << c.chain->robotName() << " " << c.root_link << " .. " << c.tip_link
+      << " (" << c.chain->joints().size() << " joints, " << c.chain->dof() << " movable) on " << c.parent
+      << ", joint states " << c.joint_states_topic << ", max_age " << c.max_age << " s\n";
   }
   o << "  calibration_file: " << (s.calibration_file.empty() ? "(none)" : s.calibration_file)
     << (s.locked ? " (locked)" : "") << ", bound_sigmas " << s.bound_sigmas;

@@ -26,7 +26,17 @@ TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyC
   return edge;
 }
 
-std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock) {
+BufferRules jointBufferRules(const SceneConfig& scene, const KinematicChainConfig& chain) {
+  BufferRules r;
+  r.max_age = chain.max_age;
+  r.buffer_duration = scene.interpolation.buffer_duration;
+  r.max_interpolation_gap = scene.interpolation.max_gap;
+  r.extrapolation_tolerance = scene.interpolation.extrapolation_tolerance;
+  return r;
+}
+
+std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock,
+                                            std::vector<std::shared_ptr<KinematicChainEdges>>* chains) {
   auto graph = std::make_unique<FrameGraph>(frameGraphConfig(scene, external_clock));
   for (const FrameConfig& frame : scene.frames) graph->addFrame(frame.name);
   for (const TrackedBodyConfig& body : scene.tracked_bodies) {
@@ -36,6 +46,11 @@ std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool exter
   for (const FrameConfig& frame : scene.frames) {
     if (frame.kind != FrameConfig::Kind::Static) continue;
     graph->addStatic(*scene.findStaticEdge(frame.name));
+  }
+  for (const KinematicChainConfig& c : scene.kinematic_chains) {
+    auto edges = std::make_shared<KinematicChainEdges>(c, jointBufferRules(scene, c));
+    edges->attach(*graph);
+    if (chains) chains->push_back(edges);
   }
   return graph;
 }

@@ -71,6 +71,12 @@ std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>
   for (const auto& b : s.tracked_bodies) addEdge(b.parent, b.frame, "tracked body '" + b.frame + "'", FrameConfig::Kind::Tracked);
   for (const auto& e : s.static_edges)
     addEdge(e.parent, e.child, "static edge '" + e.parent + " -> " + e.child + "'", FrameConfig::Kind::Static);
+  for (const auto& c : s.kinematic_chains) {
+    for (const ChainJoint& j : c.chain->joints()) {
+      addEdge(j.parent_link, j.child_link, "kinematic chain '" + c.name + "' joint '" + j.name + "'",
+              FrameConfig::Kind::Joint);
+    }
+  }
 
   for (const auto& [child, edge] : edge_of) {
     if (!known.count(edge.parent)) {
@@ -187,6 +193,14 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
       in.fail(entry, ex.what());
     }
   }
+  std::set<std::string> chain_names;
+  for (const auto& c : s.kinematic_chains) {
+    const std::string entry = "kinematic chain '" + c.name + "'";
+    if (!validWatchName(c.name)) in.fail(entry, "invalid chain name (expected [A-Za-z][A-Za-z0-9_]*)");
+    if (!chain_names.insert(c.name).second) in.fail(entry, "duplicate chain name");
+    if (!(c.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s");
+    if (c.joint_states_topic.empty()) in.fail(entry, "missing required key 'joint_states_topic'");
+  }
   if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + num(s.bound_sigmas));
   const auto& ip = s.interpolation;
   auto positive = [&](double v, const char* what, bool allow_zero) {
@@ -218,6 +232,8 @@ void validateSceneConfig(SceneConfig& scene) {
   std::set<std::string> children;
   for (const auto& b : scene.tracked_bodies) children.insert(b.frame);
   for (const auto& e : scene.static_edges) children.insert(e.child);
+  for (const auto& c : scene.kinematic_chains)
+    for (const ChainJoint& j : c.chain->joints()) children.insert(j.child_link);
   for (const auto& f : scene.frames)
     if (!children.count(f.name)) declared.push_back({f.name, "", "frame '" + f.name + "'"});
   checkSceneStructure(scene, declared);

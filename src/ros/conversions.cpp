@@ -378,6 +378,28 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& h) {
   return status;
 }
 
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& h) {
+  diagnostic_msgs::DiagnosticStatus status;
+  status.name = "surgnav: chain " + h.name;
+  status.hardware_id = h.topic;
+  const char* state = h.status == BufferStatus::Ok ? "OK" : h.status == BufferStatus::NoData ? "NO_DATA"
+                      : h.status == BufferStatus::Missing ? "MISSING" : "STALE";
+  const double age = h.age;
+  const bool ok = h.status == BufferStatus::Ok;
+  status.level = ok ? diagnostic_msgs::DiagnosticStatus::OK : diagnostic_msgs::DiagnosticStatus::WARN;
+  status.message = ok ? "joint states arriving" : std::string(state);
+  auto n = [](std::uint64_t v) { return std::to_string(v); };
+  status.values.push_back(keyValue("status", state));
+  status.values.push_back(keyValue("rate (Hz)", fmt(h.rate)));
+  status.values.push_back(keyValue("age (s)", age >= 0.0 ? fmt(age) : "n/a"));
+  status.values.push_back(keyValue("received", n(h.received)));
+  status.values.push_back(keyValue("accepted", n(h.accepted)));
+  status.values.push_back(keyValue("lost (joint absent or NaN)", n(h.lost)));
+  status.values.push_back(keyValue("rejected", n(h.rejected)));
+  status.values.push_back(keyValue("last problem", h.last_problem));
+  return status;
+}
+
 // ----- time -----
 
 double toSeconds(const ros::Time& t) { return t.toSec(); }

@@ -44,7 +44,14 @@ void NavigationNode::loadScene() {
   if (!pnh_.getParam("scene", scene_path) || scene_path.empty()) {
     throw ConfigError("parameter '" + pnh_.resolveName("scene") + "' (path of the scene YAML) is not set");
   }
-  scene_ = loadSceneConfigFile(scene_path);
+  // Kinematic chains may name their URDF by a parameter (robot_description, as robot_state_publisher does).
+  scene_ = loadSceneConfigFile(scene_path, [this](const std::string& param) {
+    std::string urdf;
+    if (!nh_.getParam(param, urdf) || urdf.empty()) {
+      throw ConfigError("parameter '" + nh_.resolveName(param) + "' (the robot's URDF) is not set");
+    }
+    return urdf;
+  });
   // The calibration file: the parameter overrides the scene; "none" disables persistence.
   calibration_path_ = scene_.calibration_file;
   std::string param_path;
@@ -54,7 +61,12 @@ void NavigationNode::loadScene() {
 }
 
 void NavigationNode::buildGraph() {
-  graph_ = buildFrameGraph(scene_, /*external_clock=*/true);
+  graph_ = buildFrameGraph(scene_, /*external_clock=*/true, &chains_);
+  for (const auto& chain : chains_) {
+    std::vector<FrameId> frames;
+    for (const std::string& link : chain->chain().linkNames()) frames.push_back(graph_->frameId(link));
+    chain_frames_.push_back(std::move(frames));
+  }
   for (const TrackedBodyConfig& config : scene_.tracked_bodies) {
     auto body = std::make_unique<Body>(config);
     body->frame = graph_->frameId(config.frame);

@@ -83,6 +83,7 @@ void NavigationNode::publishDiagnostics() {
     }
     array.status.push_back(ros_conv::toDiagnosticStatus(health));
   }
+  for (const auto& chain : chains_) array.status.push_back(ros_conv::toDiagnosticStatus(chain->health(graph_->now())));
   // The write path: where the calibrations came from, skipped entries, the lock.
   diagnostic_msgs::DiagnosticStatus cal;
   cal.name = "surgnav: calibration";

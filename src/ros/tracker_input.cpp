@@ -5,6 +5,7 @@
 #include <geometry_msgs/PoseStamped.h>
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <geometry_msgs/TransformStamped.h>
+#include <sensor_msgs/JointState.h>
 #include <std_msgs/Float64.h>
 
 #include "surgnav/ros/conversions.h"
@@ -54,6 +55,13 @@ void NavigationNode::subscribeBodies() {
           ros::VoidConstPtr(), hints);
     }
   }
+  // Robots: one JointState topic per kinematic chain.
+  for (std::size_t i = 0; i < chains_.size(); ++i) {
+    joint_state_subscribers_.push_back(tracker_nh_.subscribe<sensor_msgs::JointState>(
+        chains_[i]->config().joint_states_topic, 100,
+        [this, i](const sensor_msgs::JointState::ConstPtr& m) { onJointState(i, m->header, m->name, m->position); },
+        ros::VoidConstPtr(), hints));
+  }
   // polaris-style drivers: one PoseArray for every tool, each body at its index.
   for (auto& [topic, bodies] : arrays) {
     array_subscribers_.push_back(tracker_nh_.subscribe<geometry_msgs::PoseArray>(
@@ -102,6 +110,40 @@ void NavigationNode::onTrackerMessage(Body& body, const std_msgs::Header& header
         ros_conv::toTransformStamped(T_tracker_body, config.parent, config.frame, header.stamp));
   }
   if (outcome == SampleOutcome::Accepted || outcome == SampleOutcome::Lost) onFrameUpdated(body.frame);
+}
+
+void NavigationNode::onJointState(std::size_t chain, const std_msgs::Header& header,
+                                  const std::vector<std::string>& names, const std::vector<double>& positions) {
+  followClock();
+  KinematicChainEdges& c = *chains_[chain];
+  const JointStateOutcome outcome = c.insert(*graph_, header.stamp.toSec(), names, positions);
+  if (outcome == JointStateOutcome::Rejected) return;  // counted, named in /diagnostics
+  if (outcome == JointStateOutcome::Accepted) {
+    // /tf for the links, as robot_state_publisher would (exact poses at the reading's stamp).
+    std::vector<std::pair<const ChainJoint*, RigidPose>> links;
+    Stamp stamp = 0.0;
+    if (c.newestLinkTransforms(links, stamp)) {
+      std::vector<geometry_msgs::TransformStamped> tfs;
+      tfs.reserve(links.size());
+      for (const auto& [joint, T] : links) {
+        tfs.push_back(ros_conv::toTransformStamped(T, joint->parent_link, joint->child_link, header.stamp));
+      }
+      tf_broadcaster_->sendTransform(tfs);
+    }
+  }
+  onFramesUpdated(chain_frames_[chain]);
+}
+
+void NavigationNode::onFramesUpdated(const std::vector<FrameId>& frames) {
+  for (auto& watch : watches_) {
+    if (watch->config.mode != WatchMode::OnUpdate) continue;
+    const std::vector<FrameId>& path = watch->last_path;
+    bool on_chain = path.empty();
+    for (std::size_t k = 0; !on_chain && k < frames.size(); ++k) {
+      on_chain = std::find(path.begin(), path.end(), frames[k]) != path.end();
+    }
+    if (on_chain) evaluateWatch(*watch, true);
+  }
 }
 
 void NavigationNode::onFrameUpdated(FrameId frame) {

@@ -172,6 +172,8 @@ class JointEdgeSource {
   virtual bool newestStamp(Stamp& out) const = 0;
   /// The joint's own state now (its newest reading judged as a latest query).
   virtual BufferStatus jointState(std::size_t index, Stamp now, BufferFailure& fail) const = 0;
+  /// False for a fixed joint (constant: it takes no part in the latest common time).
+  virtual bool timeDependent(std::size_t index) const = 0;
   /// Drops every reading (a backwards time jump).
   virtual void clear() = 0;
   /// The chain's name, for messages.

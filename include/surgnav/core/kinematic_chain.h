@@ -106,6 +106,8 @@ class KinematicChain {
   std::size_t dof() const { return movable_names_.size(); }
   /// Names of the movable joints in chain order (the order of q).
   const std::vector<std::string>& movableJointNames() const { return movable_names_; }
+  /// The index in q of joints()[joint], -1 for a fixed joint.
+  int positionIndex(std::size_t joint) const { return position_index_.at(joint); }
 
   /// Sets the error model of joint `name` (ConfigError naming the joint and field when it is not on the chain,
   /// a sigma or bound is negative or not finite, or a fixed joint is given a position error).

@@ -59,6 +59,20 @@
 //       igtl_name: PointerTipToCt  # OpenIGTLink device name (surgnav_igtl_bridge, doc/slicer.md): 1..20 of
 //                                  # [A-Za-z0-9_]; default CamelCase <Source>To<Target>, refused by the
 //                                  # bridge when that is longer than 20
+//   kinematic_chains:            # robot-held tools (kinematic_edges.h)
+//     - name: arm                # required, [A-Za-z][A-Za-z0-9_]*
+//       parent: tracker          # required, the scene frame the robot base (root_link) is attached to
+//       urdf_file: urdf/arm.urdf # the robot's URDF (relative to the scene file), or
+//       urdf_param: /robot_description   # a ROS parameter holding it (read by the node)
+//       root_link: base_link     # required; every link root_link .. tip_link becomes a frame
+//       tip_link: tool0          # required
+//       joint_states_topic: /joint_states  # required, sensor_msgs/JointState (names matched, any order)
+//       max_age: 0.2             # s, > 0
+//       translation / quaternion | rpy / covariance | sigmas / bounds / placeholder   # T_parent_root_link, as a
+//                                # static edge (default identity, exact); placeholder: a base registration to come
+//       joint_errors:            # per joint, all optional
+//         shoulder_pan_joint: {sigma_position: 0.0005, sigma_origin: [dx, dy, dz, drx, dry, drz]}
+//                                # rad or m about / along the axis; origin errors m, rad in the joint's parent link
 //   calibration_file: ~/.ros/surgnav/calibration.yaml   # "" = no persistence; "~/" = $HOME; a relative
 //                                                       # path is relative to the scene file's directory
 //   locked: false                # true = start write-protected (~lock; every write service refuses)
@@ -80,6 +94,7 @@
 #include <vector>
 
 #include "surgnav/core/body_error_model.h"
+#include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/static_edge.h"
 #include "surgnav/core/types.h"
 
@@ -165,7 +180,7 @@ struct InterpolationConfig {
 struct FrameConfig {
   std::string name;
   std::string parent;  ///< empty for a root
-  enum class Kind { Root, Tracked, Static } kind = Kind::Root;
+  enum class Kind { Root, Tracked, Static, Joint } kind = Kind::Root;
 };
 
 struct SceneConfig {
@@ -174,6 +189,9 @@ struct SceneConfig {
   std::vector<TrackedBodyConfig> tracked_bodies;
   std::vector<StaticEdge> static_edges;  ///< provenance.method "config"
   std::vector<WatchConfig> watches;
+  /// Robot-held tools: each chain's links are frames (kind Joint); its attachment parent -> root_link is one of
+  /// static_edges.
+  std::vector<KinematicChainConfig> kinematic_chains;
   std::string calibration_file;  ///< resolved path ("" = no persistence)
   bool locked = false;           ///< start write-protected
   double bound_sigmas = 3.0;
@@ -190,13 +208,16 @@ struct SceneConfig {
 
 /// Parses and validates a scene from YAML text. `source_name` names it in error messages; relative
 /// calibration_file paths are resolved against `base_dir` (empty = left relative).
+/// `urdf_reader` reads kinematic chains given by urdf_param (none: such a chain is refused).
 SceneConfig parseSceneConfig(const std::string& yaml_text, const std::string& source_name = "scene",
-                             const std::string& base_dir = "");
+                             const std::string& base_dir = "", const UrdfParamReader& urdf_reader = nullptr);
 /// As above, from an already parsed YAML node (e.g. the node's rosparam tree converted to YAML).
 SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_name = "scene",
-                             const std::string& base_dir = "");
-/// Reads, parses and validates a scene file; relative calibration_file paths resolve against its directory.
-SceneConfig loadSceneConfigFile(const std::string& path);
+                             const std::string& base_dir = "", const UrdfParamReader& urdf_reader = nullptr);
+/// Reads, parses and validates a scene file; relative calibration_file and urdf_file paths resolve against its
+/// directory.
+SceneConfig loadSceneConfigFile(const std::string& path, const UrdfParamReader& urdf_reader = nullptr);
+const KinematicChainConfig* findKinematicChain(const SceneConfig& scene, const std::string& link);
 
 /// Re-checks the structure of a (possibly modified) scene: frames, parents, loops, covariances, watches.
 /// Rebuilds `frames` in tree order. Throws ConfigError naming the entry.

@@ -16,7 +16,13 @@ FrameGraphConfig frameGraphConfig(const SceneConfig& scene, bool external_clock)
 /// The tracked edge of a body: the scene's time rules, max_age, bound_sigmas and (fixed model) covariance.
 TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyConfig& body);
 
-/// Builds the graph of a validated scene. Throws what FrameGraph throws (never for a validated scene).
-std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock = true);
+/// Builds the graph of a validated scene. Throws what FrameGraph throws (never for a validated scene). `chains`
+/// (optional) receives the joint-reading buffers of the scene's kinematic chains, in scene order: the node feeds
+/// them JointState messages.
+std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock = true,
+                                            std::vector<std::shared_ptr<KinematicChainEdges>>* chains = nullptr);
+
+/// The time rules of a kinematic chain's joint readings (the scene's interpolation rules, the chain's max_age).
+BufferRules jointBufferRules(const SceneConfig& scene, const KinematicChainConfig& chain);
 
 }  // namespace surgnav

@@ -34,6 +34,7 @@
 #include "surgnav/core/calibration_store.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_graph.h"
+#include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/static_edge.h"
 #include "surgnav/core/tracked_body.h"
 #include "surgnav/core/pivot_calibration.h"
@@ -130,6 +131,8 @@ TrackerMessage toTrackerMessage(const std_msgs::Header& header, const geometry_m
 surgnav::FrameStatus toFrameStatus(const FrameInfo& frame, const std::string& topic, const EdgeRecord& record);
 /// The /diagnostics status of one tracked body.
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& health);
+/// The /diagnostics status of one kinematic chain.
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& health);
 /// A key/value pair for a DiagnosticStatus.
 diagnostic_msgs::KeyValue keyValue(const std::string& key, const std::string& value);
 

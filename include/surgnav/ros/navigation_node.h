@@ -35,6 +35,7 @@
 #include "surgnav/SetTransform.h"
 #include "surgnav/core/calibration_store.h"
 #include "surgnav/core/frame_graph.h"
+#include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/pivot_calibration.h"
 #include "surgnav/core/scene_config.h"
 #include "surgnav/core/tracked_body.h"
@@ -92,8 +93,12 @@ class NavigationNode {
                         const boost::array<double, 36>* covariance);
   /// Follows the ROS clock (sim time under playback); warns once per backwards time jump.
   void followClock();
-  /// Re-evaluates and publishes the on_update watches whose chain holds `frame`.
+  /// Re-evaluates and publishes the on_update watches whose chain holds `frame` (or one of `frames`).
   void onFrameUpdated(FrameId frame);
+  void onFramesUpdated(const std::vector<FrameId>& frames);
+  /// A robot's JointState: into its chain's buffer, /tf for its links, the watches through it.
+  void onJointState(std::size_t chain, const std_msgs::Header& header, const std::vector<std::string>& names,
+                    const std::vector<double>& positions);
 
   // Watches and publishers (publishers.cpp)
   /// Evaluates a watch at the latest common time. Publishes when `publish` is true, or when its validity or
@@ -124,6 +129,9 @@ class NavigationNode {
   std::unique_ptr<CalibrationStore> store_;
   std::vector<std::unique_ptr<Body>> bodies_;
   std::vector<std::unique_ptr<Watch>> watches_;
+  std::vector<std::shared_ptr<KinematicChainEdges>> chains_;
+  std::vector<std::vector<FrameId>> chain_frames_;  // per chain: its link frames
+  std::vector<ros::Subscriber> joint_state_subscribers_;
   PivotCollector pivot_;
   std::atomic<int> long_calls_{0};
   std::uint64_t reported_time_jumps_ = 0;  // tracker thread

@@ -1,0 +1,238 @@
+#include "surgnav/core/kinematic_edges.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/rotation.h"
+#include "surgnav/core/scene_config.h"
+#include "surgnav/core/yaml_reader.h"
+
+namespace surgnav {
+
+namespace {
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s.precision(15);
+  s << v;
+  return s.str();
+}
+
+JointErrorModel parseJointError(const YamlReader& in, const YAML::Node& n, const std::string& entry) {
+  in.checkKeys(n, entry, {"sigma_position", "sigma_origin", "bound_position", "bound_origin"});
+  JointErrorModel e;
+  e.sigma_position = in.number(n, "sigma_position", entry, 0.0);
+  if (e.sigma_position < 0.0) in.fail(entry, "'sigma_position' must be >= 0", n["sigma_position"]);
+  if (YamlReader::has(n, "sigma_origin")) {
+    const auto l = in.numbers(n["sigma_origin"], "'sigma_origin' [dx dy dz drx dry drz]", entry, 6);
+    for (int i = 0; i < 6; ++i) {
+      if (l[i] < 0.0) in.fail(entry, "'sigma_origin'[" + std::to_string(i) + "] must be >= 0", n["sigma_origin"]);
+      e.sigma_origin(i) = l[i];
+    }
+  }
+  if (YamlReader::has(n, "bound_position")) e.bound_position = in.number(n, "bound_position", entry, 0.0);
+  if (YamlReader::has(n, "bound_origin")) {
+    const auto l = in.numbers(n["bound_origin"], "'bound_origin'", entry, 6);
+    e.bound_origin = Vec6(Eigen::Map<const Vec6>(l.data()));
+  }
+  return e;
+}
+
+}  // namespace
+
+KinematicChainConfig parseKinematicChain(const YamlReader& in, const YAML::Node& n, std::size_t index,
+                                         const std::string& base_dir, const UrdfParamReader& reader,
+                                         double bound_sigmas) {
+  std::string entry = "kinematic chain #" + std::to_string(index + 1);
+  if (!n.IsMap()) in.fail(entry, "must be a map", n);
+  KinematicChainConfig c;
+  c.name = in.string(n, "name", entry, true);
+  entry = "kinematic chain '" + c.name + "'";
+  in.checkKeys(n, entry,
+               {"name", "parent", "urdf_file", "urdf_param", "root_link", "tip_link", "joint_states_topic", "max_age",
+                "joint_errors", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"},
+               {"name", "parent", "root_link", "tip_link", "joint_states_topic"});
+  c.parent = in.string(n, "parent", entry, true);
+  c.root_link = in.string(n, "root_link", entry, true);
+  c.tip_link = in.string(n, "tip_link", entry, true);
+  c.joint_states_topic = in.string(n, "joint_states_topic", entry, true);
+  c.max_age = in.number(n, "max_age", entry, c.max_age);
+  if (!(c.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s", n["max_age"]);
+  const bool file = YamlReader::has(n, "urdf_file"), param = YamlReader::has(n, "urdf_param");
+  if (file == param) in.fail(entry, "give exactly one of 'urdf_file' or 'urdf_param'", n);
+  // The chain: loaded now, so its links are frames the scene can name (watches, static edges).
+  try {
+    if (file) {
+      c.urdf_file = resolveConfigPath(in.string(n, "urdf_file", entry, true), base_dir);
+      c.chain = std::make_shared<KinematicChain>(KinematicChain::fromUrdfFile(c.urdf_file, c.root_link, c.tip_link));
+    } else {
+      c.urdf_param = in.string(n, "urdf_param", entry, true);
+      if (!reader) in.fail(entry, "urdf_param '" + c.urdf_param + "' cannot be read here (no ROS parameter server)");
+      c.chain = std::make_shared<KinematicChain>(
+          KinematicChain::fromUrdfString(reader(c.urdf_param), c.root_link, c.tip_link));
+    }
+  } catch (const ConfigError& e) {
+    in.fail(entry, e.what(), n);
+  }
+  KinematicChain chain = *c.chain;
+  chain.setBoundSigmas(bound_sigmas);
+  const YAML::Node errors = n["joint_errors"];
+  if (errors.IsDefined() && !errors.IsNull()) {
+    if (!errors.IsMap()) in.fail(entry, "'joint_errors' must be a map {joint: {sigma_position, sigma_origin}}", errors);
+    for (const auto& kv : errors) {
+      const std::string joint = kv.first.Scalar();
+      const JointErrorModel e = parseJointError(in, kv.second, entry + ": joint_errors '" + joint + "'");
+      try {
+        chain.setJointError(joint, e);
+      } catch (const ConfigError& ex) {
+        in.fail(entry, ex.what(), kv.first);
+      }
+      c.joint_errors[joint] = e;
+    }
+  }
+  c.chain = std::make_shared<const KinematicChain>(std::move(chain));
+  // The attachment parent -> root_link: a static edge of the scene.
+  c.attachment.parent = c.parent;
+  c.attachment.child = c.root_link;
+  c.attachment.translation = in.vec3(n, "translation", entry, Vec3::Zero());
+  if (YamlReader::has(n, "quaternion") && YamlReader::has(n, "rpy")) in.fail(entry, "give either 'quaternion' or 'rpy'", n);
+  if (YamlReader::has(n, "quaternion")) {
+    const auto q = in.numbers(n["quaternion"], "'quaternion' (x y z w)", entry, 4);
+    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
+    if (std::abs(quat.norm() - 1.0) > 1e-3) in.fail(entry, "quaternion (x y z w) is not unit", n["quaternion"]);
+    c.attachment.rotation = quat.normalized().toRotationMatrix();
+  } else if (YamlReader::has(n, "rpy")) {
+    const Vec3 rpy = in.vec3(n, "rpy", entry, Vec3::Zero());
+    c.attachment.rotation = matrixFromRpy(rpy(0), rpy(1), rpy(2));
+  }
+  c.attachment.covariance = in.covariance(n, entry);
+  c.attachment.bounds = in.bounds(n, entry);
+  c.attachment.placeholder = in.boolean(n, "placeholder", entry, false);
+  c.attachment.provenance.method = "config";
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------------------------
+
+KinematicChainEdges::KinematicChainEdges(const KinematicChainConfig& config, const BufferRules& rules)
+    : config_(config), buffer_(rules) {
+  if (!config_.chain) throw InvalidInputError("kinematic chain '" + config_.name + "': no chain loaded");
+}
+
+void KinematicChainEdges::attach(FrameGraph& graph) {
+  const auto& joints = config_.chain->joints();
+  for (std::size_t i = 0; i < joints.size(); ++i) {
+    graph.setJoint(joints[i].parent_link, joints[i].child_link, shared_from_this(), i);
+  }
+}
+
+bool KinematicChainEdges::timeDependent(std::size_t index) const { return config_.chain->joints()[index].movable(); }
+
+JointStateOutcome KinematicChainEdges::reject(const std::string& why, std::string* problem) {
+  rejected_.fetch_add(1, std::memory_order_relaxed);
+  std::lock_guard<std::mutex> lock(mutex_);
+  last_problem_ = why;
+  if (problem) *problem = why;
+  return JointStateOutcome::Rejected;
+}
+
+JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, const std::vector<std::string>& names,
+                                              const std::vector<double>& positions, std::string* problem) {
+  received_.fetch_add(1, std::memory_order_relaxed);
+  const std::string what = "joint state of chain '" + config_.name + "'";
+  if (!std::isfinite(stamp) || stamp <= 0.0) return reject(what + ": stamp " + fmt(stamp) + " (a reading needs a time)", problem);
+  Reading r;
+  r.stamp = stamp;
+  try {
+    checkJointSample(names, positions);
+  } catch (const InvalidInputError& e) {
+    return reject(what + ": " + e.what(), problem);
+  }
+  try {
+    const Eigen::VectorXd q = config_.chain->positionsFromSample(names, positions);
+    r.q.assign(q.data(), q.data() + q.size());
+    r.valid = true;
+  } catch (const InvalidInputError& e) {
+    // A joint absent or NaN: the chain is MISSING from this stamp until a complete reading.
+    lost_.fetch_add(1, std::memory_order_relaxed);
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_problem_ = what + ": " + e.what();
+    if (problem) *problem = last_problem_;
+  }
+  if (graph.admitStamp(stamp) == InsertResult::RejectedFuture) {
+    return reject(what + ": stamp " + fmt(stamp) + " is more than future_tolerance ahead of the clock", problem);
+  }
+  if (buffer_.insert(r) == InsertResult::DroppedOutOfOrder) {
+    return reject(what + ": stamp " + fmt(stamp) + " is older than the newest reading", problem);
+  }
+  graph.bumpVersion();
+  if (!r.valid) return JointStateOutcome::Lost;
+  accepted_.fetch_add(1, std::memory_order_relaxed);
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (first_stamp_ == 0.0) first_stamp_ = stamp;
+  last_stamp_ = stamp;
+  return JointStateOutcome::Accepted;
+}
+
+BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, bool latest, Stamp now,
+                                                UncertainTransform& T, BufferFailure& fail) const {
+  const KinematicChain& chain = *config_.chain;
+  const int k = chain.positionIndex(index);
+  if (k < 0) {  // a fixed joint: no reading needed
+    fail = BufferFailure();
+    T = chain.jointEdge(index, 0.0);
+    return BufferStatus::Ok;
+  }
+  const bool continuous = chain.joints()[index].type == JointType::kContinuous;
+  return buffer_.evaluateAt(time, latest, now, fail, [&](const Reading& r0, const Reading& r1, double w) {
+    double dq = r1.q[k] - r0.q[k];
+    if (continuous) dq = std::remainder(dq, 2.0 * M_PI);  // the shorter way round
+    T = chain.jointEdge(index, r0.q[k] + w * dq);
+  });
+}
+
+BufferStatus KinematicChainEdges::jointState(std::size_t index, Stamp now, BufferFailure& fail) const {
+  if (!timeDependent(index)) {
+    fail = BufferFailure();
+    return BufferStatus::Ok;
+  }
+  return buffer_.state(now, fail);
+}
+
+ChainHealth KinematicChainEdges::health(Stamp now) const {
+  ChainHealth h;
+  BufferFailure fail;
+  h.status = buffer_.state(now, fail);
+  Stamp newest = 0.0;
+  if (buffer_.newestStamp(newest)) h.age = now - newest;
+  h.name = config_.name;
+  h.topic = config_.joint_states_topic;
+  h.received = received_.load();
+  h.accepted = accepted_.load();
+  h.lost = lost_.load();
+  h.rejected = rejected_.load();
+  std::lock_guard<std::mutex> lock(mutex_);
+  h.last_problem = last_problem_;
+  if (h.accepted >= 2 && last_stamp_ > first_stamp_) h.rate = static_cast<double>(h.accepted - 1) / (last_stamp_ - first_stamp_);
+  return h;
+}
+
+bool KinematicChainEdges::newestLinkTransforms(std::vector<std::pair<const ChainJoint*, RigidPose>>& out,
+                                               Stamp& stamp) const {
+  Reading r;
+  if (!buffer_.newest(r) || !r.valid) return false;
+  stamp = r.stamp;
+  out.clear();
+  const KinematicChain& chain = *config_.chain;
+  for (std::size_t i = 0; i < chain.joints().size(); ++i) {
+    const int k = chain.positionIndex(i);
+    const UncertainTransform T = chain.jointEdge(i, k < 0 ? 0.0 : r.q[k]);
+    out.emplace_back(&chain.joints()[i], RigidPose{T.rotation(), T.translation()});
+  }
+  return true;
+}
+
+}  // namespace surgnav
