@@ -222,6 +222,22 @@ void CalibrationData::upsert(const StaticEdge& entry) {
   entries.push_back(entry);
 }
 
+const StoredRelation* CalibrationData::findRelation(const std::string& name) const {
+  for (const auto& r : relations)
+    if (r.name == name) return &r;
+  return nullptr;
+}
+
+void CalibrationData::upsertRelation(const StoredRelation& relation) {
+  for (auto& r : relations) {
+    if (r.name == relation.name) {
+      r = relation;
+      return;
+    }
+  }
+  relations.push_back(relation);
+}
+
 bool CalibrationData::remove(const std::string& child) {
   for (auto it = entries.begin(); it != entries.end(); ++it) {
     if (it->child == child) {
@@ -232,6 +248,32 @@ bool CalibrationData::remove(const std::string& child) {
   return false;
 }
 
+namespace {
+
+// One edge in the file's layout (entries and relations share it), two-space list indentation.
+void writeEdge(std::ostringstream& o, const StaticEdge& e, const std::string* name) {
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation));
+  std::vector<double> cov(36);
+  for (int r = 0; r < 6; ++r)
+    for (int c = 0; c < 6; ++c) cov[6 * r + c] = e.covariance(r, c);
+  o << "  - ";
+  if (name) o << "name: " << quoted(*name) << "\n    ";
+  o << "parent: " << quoted(e.parent) << "\n"
+    << "    child: " << quoted(e.child) << "\n"
+    << "    translation: " << flowList(e.translation.data(), e.translation.data() + 3) << "\n"
+    << "    rotation: " << flowList(q.data(), q.data() + 4) << "\n"
+    << "    covariance: " << flowList(cov.begin(), cov.end()) << "\n";
+  if (e.bounds) o << "    bounds: " << flowList(e.bounds->data(), e.bounds->data() + 6) << "\n";
+  o << "    provenance:\n"
+    << "      date: " << quoted(e.provenance.date) << "\n"
+    << "      method: " << quoted(e.provenance.method) << "\n"
+    << "      samples: " << e.provenance.samples << "\n"
+    << "      residual: " << fmt(e.provenance.residual) << "\n"
+    << "      note: " << quoted(e.provenance.note) << "\n";
+}
+
+}  // namespace
+
 std::string serializeCalibration(const CalibrationData& data) {
   const YamlReader in("calibration data");
   for (size_t i = 0; i < data.entries.size(); ++i) {
@@ -240,36 +282,27 @@ std::string serializeCalibration(const CalibrationData& data) {
       if (data.entries[j].child == data.entries[i].child)
         in.fail(entryName(data.entries[i]), "duplicate child frame '" + data.entries[i].child + "'");
   }
+  for (size_t i = 0; i < data.relations.size(); ++i) {
+    validateEntry(data.relations[i].relation, "relation '" + data.relations[i].name + "'", in);
+    for (size_t j = 0; j < i; ++j)
+      if (data.relations[j].name == data.relations[i].name)
+        in.fail("relation '" + data.relations[i].name + "'", "duplicate relation name");
+  }
+  // Version 1 unless there are relations (so files without consistency checks stay readable by older builds).
+  const int version = data.relations.empty() ? 1 : 2;
   std::ostringstream o;
   o << "# surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h).\n"
     << "# Static edges T_parent_child: translation m, rotation quaternion x y z w, covariance row-major over\n"
     << "# [dx dy dz drx dry drz] with dt, dtheta in the parent frame (m^2, rad^2). Edit only with care: the\n"
     << "# checksum covers every byte above it (write `checksum: none` to skip it for a hand-edited file).\n"
     << "format: " << kFormatName << "\n"
-    << "version: " << kCalibrationFormatVersion << "\n"
+    << "version: " << version << "\n"
     << "saved: " << quoted(data.saved) << "\n";
-  if (data.entries.empty()) {
-    o << "entries: []\n";
-  } else {
-    o << "entries:\n";
-  }
-  for (const auto& e : data.entries) {
-    const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation));
-    std::vector<double> cov(36);
-    for (int r = 0; r < 6; ++r)
-      for (int c = 0; c < 6; ++c) cov[6 * r + c] = e.covariance(r, c);
-    o << "  - parent: " << quoted(e.parent) << "\n"
-      << "    child: " << quoted(e.child) << "\n"
-      << "    translation: " << flowList(e.translation.data(), e.translation.data() + 3) << "\n"
-      << "    rotation: " << flowList(q.data(), q.data() + 4) << "\n"
-      << "    covariance: " << flowList(cov.begin(), cov.end()) << "\n";
-    if (e.bounds) o << "    bounds: " << flowList(e.bounds->data(), e.bounds->data() + 6) << "\n";
-    o << "    provenance:\n"
-      << "      date: " << quoted(e.provenance.date) << "\n"
-      << "      method: " << quoted(e.provenance.method) << "\n"
-      << "      samples: " << e.provenance.samples << "\n"
-      << "      residual: " << fmt(e.provenance.residual) << "\n"
-      << "      note: " << quoted(e.provenance.note) << "\n";
+  o << (data.entries.empty() ? "entries: []\n" : "entries:\n");
+  for (const auto& e : data.entries) writeEdge(o, e, nullptr);
+  if (!data.relations.empty()) {
+    o << "relations:\n";
+    for (const auto& r : data.relations) writeEdge(o, r.relation, &r.name);
   }
   std::string body = o.str();
   char sum[16];
@@ -312,7 +345,8 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
 
   const YAML::Node root = in.load(body);
   if (!root.IsMap()) in.fail("", "not a calibration file (top level is not a map)");
-  in.checkKeys(root, "top level", {"format", "version", "saved", "entries"}, {"format", "version", "entries"});
+  in.checkKeys(root, "top level", {"format", "version", "saved", "entries", "relations"},
+               {"format", "version", "entries"});
   if (in.string(root, "format", "top level", true) != kFormatName)
     in.fail("", "format is '" + root["format"].Scalar() + "', expected '" + kFormatName + "'", root["format"]);
   CalibrationData data;
@@ -323,17 +357,19 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
             root["version"]);
   }
   data.saved = in.string(root, "saved", "top level", false);
-  const YAML::Node entries = root["entries"];
-  if (!entries.IsSequence()) in.fail("", "'entries' must be a list", entries);
-  for (size_t i = 0; i < entries.size(); ++i) {
-    const YAML::Node n = entries[i];
-    std::string what = "entry #" + std::to_string(i + 1);
-    in.checkKeys(n, what, {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"},
-                 {"parent", "child", "translation", "rotation", "covariance", "provenance"});
+  auto parseEdge = [&](const YAML::Node& n, std::string what, bool named, std::string* name_out) {
+    std::vector<std::string> keys = {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"};
+    std::vector<std::string> required = {"parent", "child", "translation", "rotation", "covariance", "provenance"};
+    if (named) {
+      keys.push_back("name");
+      required.push_back("name");
+    }
+    in.checkKeys(n, what, keys, required);
     StaticEdge e;
     e.parent = in.string(n, "parent", what, true);
     e.child = in.string(n, "child", what, true);
-    what = "entry #" + std::to_string(i + 1) + " '" + e.parent + " -> " + e.child + "'";
+    if (named) *name_out = in.string(n, "name", what, true);
+    what += " '" + (named ? *name_out + "' (" : "") + e.parent + " -> " + e.child + (named ? ")" : "'");
     e.translation = in.vec3(n, "translation", what, Vec3::Zero());
     const auto q = in.numbers(n["rotation"], "rotation (x y z w)", what, 4);
     const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
@@ -358,8 +394,26 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
     e.provenance.residual = in.number(p, "residual", pw, 0.0);
     e.provenance.note = in.string(p, "note", pw, false);
     validateEntry(e, what, in, n);
-    if (data.find(e.child)) in.fail(what, "duplicate child frame '" + e.child + "'", n);
+    return std::make_pair(e, what);
+  };
+  const YAML::Node entries = root["entries"];
+  if (!entries.IsSequence()) in.fail("", "'entries' must be a list", entries);
+  for (size_t i = 0; i < entries.size(); ++i) {
+    auto [e, what] = parseEdge(entries[i], "entry #" + std::to_string(i + 1), false, nullptr);
+    if (data.find(e.child)) in.fail(what, "duplicate child frame '" + e.child + "'", entries[i]);
     data.entries.push_back(std::move(e));
+  }
+  const YAML::Node relations = root["relations"];
+  if (relations.IsDefined() && !relations.IsNull()) {
+    if (data.version < 2) in.fail("", "'relations' needs version 2", relations);
+    if (!relations.IsSequence()) in.fail("", "'relations' must be a list", relations);
+    for (size_t i = 0; i < relations.size(); ++i) {
+      StoredRelation r;
+      auto [e, what] = parseEdge(relations[i], "relation #" + std::to_string(i + 1), true, &r.name);
+      if (data.findRelation(r.name)) in.fail(what, "duplicate relation name", relations[i]);
+      r.relation = std::move(e);
+      data.relations.push_back(std::move(r));
+    }
   }
   return data;
 }

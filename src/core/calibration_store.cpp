@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <sstream>
@@ -292,6 +293,50 @@ WriteResult CalibrationStore::write(const WriteRequest& request) {
   announceLocked();
   return finish(true, "edge " + edge.name() + " " + (old ? "replaced" : "created") +
                           (request.store ? note : " (not persisted: lost when the node restarts)"));
+}
+
+WriteResult CalibrationStore::writeRelation(const std::string& caller, const StoredRelation& relation,
+                                            const std::vector<std::string>& allowed_names) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  WriteResult result;
+  const StoredRelation* previous = data_.findRelation(relation.name);
+  const std::optional<StaticEdge> old = previous ? std::optional<StaticEdge>(previous->relation) : std::nullopt;
+  auto finish = [&](bool accepted, const std::string& message) {
+    result.accepted = accepted;
+    result.message = message;
+    auditLocked("capture_relation", caller, old ? &*old : nullptr, &relation.relation, true, accepted, message);
+    return result;
+  };
+  const std::string what = "relation '" + relation.name + "' " + relation.relation.name();
+  if (std::find(allowed_names.begin(), allowed_names.end(), relation.name) == allowed_names.end()) {
+    return finish(false, what + ": no consistency check of that name in the scene");
+  }
+  if (locked_) return finish(false, what + ": refused, the node is locked (write-protected)");
+  if (path_.empty()) {
+    return finish(false, what + ": no calibration file is configured: a relation is only kept when it is persisted");
+  }
+  try {
+    (void)UncertainTransform::fromMessage(relation.relation.rotation, relation.relation.translation,
+                                          relation.relation.covariance, relation.relation.bounds);
+  } catch (const InvalidInputError& e) {
+    return finish(false, what + ": " + e.what());
+  }
+  CalibrationData candidate = data_;
+  candidate.upsertRelation(relation);
+  try {
+    saver_(path_, candidate);
+  } catch (const std::exception& e) {
+    return finish(false, what + " NOT captured: the calibration file could not be saved (" + e.what() + ")");
+  }
+  data_ = std::move(candidate);
+  result.created = !old;
+  result.persisted = true;
+  return finish(true, what + (old ? " replaced" : " captured") + "; saved to '" + path_ + "'");
+}
+
+std::vector<StoredRelation> CalibrationStore::relations() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return data_.relations;
 }
 
 std::string CalibrationStore::setLocked(bool locked, const std::string& caller) {

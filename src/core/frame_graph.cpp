@@ -72,6 +72,7 @@ const char* toString(LookupStatus status) {
     case LookupStatus::Extrapolation: return "EXTRAPOLATION";
     case LookupStatus::Gap: return "GAP";
     case LookupStatus::NonFinite: return "NON_FINITE";
+    case LookupStatus::Inconsistent: return "INCONSISTENT";
   }
   return "UNKNOWN_STATUS";
 }

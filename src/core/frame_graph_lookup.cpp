@@ -300,7 +300,8 @@ void FrameGraph::throwIfFailed(const LookupResult& r) {
   switch (r.status) {
     case LookupStatus::Ok: return;
     case LookupStatus::InvalidArgument:
-    case LookupStatus::NonFinite: throw InvalidInputError(r.message);
+    case LookupStatus::NonFinite:
+    case LookupStatus::Inconsistent: throw InvalidInputError(r.message);
     case LookupStatus::UnknownFrame: throw UnknownFrameError(r.message);
     case LookupStatus::NotConnected: throw NotConnectedError(r.message);
     case LookupStatus::Uncalibrated: throw UncalibratedError(r.message);

@@ -245,6 +245,24 @@ WatchConfig parseWatch(const YamlReader& in, const YAML::Node& w, size_t i) {
   return wc;
 }
 
+ConsistencyCheckConfig parseConsistencyCheck(const YamlReader& in, const YAML::Node& n, size_t i) {
+  std::string entry = "consistency check #" + std::to_string(i + 1);
+  if (!n.IsMap()) in.fail(entry, "must be a map", n);
+  ConsistencyCheckConfig c;
+  c.name = in.string(n, "name", entry, true);
+  entry = "consistency check '" + c.name + "'";
+  in.checkKeys(n, entry, {"name", "frame_a", "frame_b", "confidence", "guards"}, {"name", "frame_a", "frame_b"});
+  c.frame_a = in.string(n, "frame_a", entry, true);
+  c.frame_b = in.string(n, "frame_b", entry, true);
+  c.confidence = in.number(n, "confidence", entry, c.confidence);
+  const YAML::Node g = n["guards"];
+  if (g.IsDefined() && !g.IsNull()) {
+    if (!g.IsSequence()) in.fail(entry, "'guards' must be a list of watch names", g);
+    for (const auto& w : g) c.guards.push_back(w.Scalar());
+  }
+  return c;
+}
+
 void parseInterpolation(const YamlReader& in, const YAML::Node& ip, InterpolationConfig& i) {
   if (!ip.IsDefined() || ip.IsNull()) return;
   const std::string e = "interpolation";
@@ -334,8 +352,8 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
   s.source_name = source_name;
   if (!root.IsDefined() || root.IsNull()) in.fail("", "empty scene");
   in.checkKeys(root, "top level",
-               {"frames", "tracked_bodies", "static_edges", "watches", "kinematic_chains", "calibration_file", "locked",
-                "bound_sigmas", "interpolation"});
+               {"frames", "tracked_bodies", "static_edges", "watches", "kinematic_chains", "consistency_checks",
+                "calibration_file", "locked", "bound_sigmas", "interpolation"});
 
   std::vector<DeclaredFrame> declared;
   const YAML::Node frames = in.list(root, "frames");
@@ -365,6 +383,8 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
     s.kinematic_chains.push_back(parseKinematicChain(in, chains[i], i, base_dir, urdf_reader, s.bound_sigmas));
     s.static_edges.push_back(s.kinematic_chains.back().attachment);
   }
+  const YAML::Node checks = in.list(root, "consistency_checks");
+  for (size_t i = 0; i < checks.size(); ++i) s.consistency_checks.push_back(parseConsistencyCheck(in, checks[i], i));
   s.calibration_file = resolveConfigPath(in.string(root, "calibration_file", "top level", false), base_dir);
   s.locked = in.boolean(root, "locked", "top level", false);
   parseInterpolation(in, root["interpolation"], s.interpolation);
@@ -432,6 +452,10 @@ std::string describeScene(const SceneConfig& s) {
     o << "  kinematic chain " << c.name << ": " << c.chain->robotName() << " " << c.root_link << " .. " << c.tip_link
       << " (" << c.chain->joints().size() << " joints, " << c.chain->dof() << " movable) on " << c.parent
       << ", joint states " << c.joint_states_topic << ", max_age " << c.max_age << " s\n";
+  }
+  for (const auto& c : s.consistency_checks) {
+    o << "  consistency check " << c.name << ": " << c.frame_b << " in " << c.frame_a << ", confidence " << c.confidence
+      << ", guards " << c.guards.size() << " watch(es)\n";
   }
   o << "  calibration_file: " << (s.calibration_file.empty() ? "(none)" : s.calibration_file)
     << (s.locked ? " (locked)" : "") << ", bound_sigmas " << s.bound_sigmas;

@@ -133,6 +133,11 @@ std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>
 }
 
 void checkWatches(const SceneConfig& s, const std::set<std::string>& known, const YamlReader& in) {
+  for (const auto& c : s.consistency_checks) {
+    for (const std::string* f : {&c.frame_a, &c.frame_b}) {
+      if (!known.count(*f)) in.fail("consistency check '" + c.name + "'", "unknown frame '" + *f + "'");
+    }
+  }
   std::set<std::string> watch_names;
   for (const auto& w : s.watches) {
     const std::string entry = "watch '" + w.name + "'";
@@ -191,6 +196,17 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
       }
     } catch (const InvalidInputError& ex) {
       in.fail(entry, ex.what());
+    }
+  }
+  std::set<std::string> check_names;
+  for (const auto& c : s.consistency_checks) {
+    const std::string entry = "consistency check '" + c.name + "'";
+    if (!validWatchName(c.name)) in.fail(entry, "invalid check name (expected [A-Za-z][A-Za-z0-9_]*)");
+    if (!check_names.insert(c.name).second) in.fail(entry, "duplicate check name");
+    if (!(c.confidence > 0.0 && c.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + num(c.confidence));
+    if (c.frame_a == c.frame_b) in.fail(entry, "frame_a and frame_b are both '" + c.frame_a + "'");
+    for (const std::string& g : c.guards) {
+      if (!s.findWatch(g)) in.fail(entry, "guards the unknown watch '" + g + "'");
     }
   }
   std::set<std::string> chain_names;

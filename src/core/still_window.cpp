@@ -4,6 +4,7 @@
 #include <string>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/rotation.h"
 
 namespace surgnav {
 
@@ -60,6 +61,37 @@ StillWindow::Average StillWindow::average() const {
   a.samples = window_.size();
   a.first_stamp = window_.front().stamp;
   a.last_stamp = window_.back().stamp;
+  return a;
+}
+
+TransformAverage averageTransforms(const std::vector<UncertainTransform>& samples) {
+  if (samples.size() < 2) throw InvalidInputError("transform average: fewer than 2 samples");
+  const double n = static_cast<double>(samples.size());
+  Vec3 t = Vec3::Zero();
+  Mat3 R_sum = Mat3::Zero();
+  Mat6 C = Mat6::Zero();
+  for (const UncertainTransform& T : samples) {
+    t += T.translation();
+    R_sum += T.rotation();
+    C += T.messageCovariance();
+  }
+  t /= n;
+  C /= n;
+  const Mat3 R = orthonormalizeSvd(R_sum / n);
+  Mat6 scatter = Mat6::Zero();
+  TransformAverage a;
+  for (const UncertainTransform& T : samples) {
+    Vec6 d;
+    d << T.translation() - t, logSO3(T.rotation() * R.transpose());
+    scatter += d * d.transpose();
+    a.translation_spread += d.head<3>().squaredNorm();
+    a.rotation_spread += d.tail<3>().squaredNorm();
+  }
+  scatter /= (n - 1.0);
+  a.translation_spread = std::sqrt(a.translation_spread / n);
+  a.rotation_spread = std::sqrt(a.rotation_spread / n);
+  a.mean = UncertainTransform::fromMessage(R, t, C + scatter / n);
+  a.samples = samples.size();
   return a;
 }
 

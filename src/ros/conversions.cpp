@@ -378,6 +378,46 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& h) {
   return status;
 }
 
+surgnav::Consistency toConsistency(const CheckState& s) {
+  surgnav::Consistency m;
+  m.header.frame_id = s.config.frame_a;
+  m.header.stamp = stampOrZero(s.stamp);
+  m.name = s.config.name;
+  m.frame_a = s.config.frame_a;
+  m.frame_b = s.config.frame_b;
+  m.confidence = s.config.confidence;
+  m.threshold = s.discrepancy.threshold;
+  m.valid = s.valid;
+  m.consistent = s.valid && s.consistent;
+  m.status = s.status;
+  m.message = s.message;
+  if (s.valid) {
+    m.translation_error = s.discrepancy.translation_error;
+    m.rotation_error = s.discrepancy.rotation_error;
+    m.d2 = std::isfinite(s.discrepancy.d2) ? s.discrepancy.d2 : std::numeric_limits<double>::max();
+  }
+  return m;
+}
+
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CheckState& s) {
+  diagnostic_msgs::DiagnosticStatus status;
+  status.name = "surgnav: consistency " + s.config.name;
+  status.hardware_id = s.config.frame_a + " -> " + s.config.frame_b;
+  status.level = !s.consistent ? diagnostic_msgs::DiagnosticStatus::ERROR
+                 : s.valid     ? diagnostic_msgs::DiagnosticStatus::OK
+                               : diagnostic_msgs::DiagnosticStatus::WARN;
+  status.message = s.consistent ? (s.valid ? "consistent" : s.status) : s.message;
+  status.values.push_back(keyValue("status", s.status));
+  status.values.push_back(keyValue("d2", fmt(s.discrepancy.d2)));
+  status.values.push_back(keyValue("threshold", fmt(s.discrepancy.threshold)));
+  status.values.push_back(keyValue("translation error (m)", fmt(s.discrepancy.translation_error)));
+  status.values.push_back(keyValue("rotation error (rad)", fmt(s.discrepancy.rotation_error)));
+  std::string guards;
+  for (const std::string& g : s.config.guards) guards += (guards.empty() ? "" : ", ") + g;
+  status.values.push_back(keyValue("guards", guards));
+  return status;
+}
+
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& h) {
   diagnostic_msgs::DiagnosticStatus status;
   status.name = "surgnav: chain " + h.name;
@@ -430,6 +470,7 @@ std::string errorBoundStatus(LookupStatus status) {
     case LookupStatus::UnknownFrame: return EB::STATUS_UNKNOWN_FRAME;
     case LookupStatus::NotConnected: return EB::STATUS_NOT_CONNECTED;
     case LookupStatus::Uncalibrated: return EB::STATUS_UNCALIBRATED;
+    case LookupStatus::Inconsistent: return EB::STATUS_INCONSISTENT;
     case LookupStatus::NoData: return EB::STATUS_NO_DATA;
     case LookupStatus::Stale: return EB::STATUS_STALE;
     case LookupStatus::Missing: return EB::STATUS_MISSING;

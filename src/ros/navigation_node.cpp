@@ -5,6 +5,7 @@
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <visualization_msgs/MarkerArray.h>
 
+#include "surgnav/Consistency.h"
 #include "surgnav/ErrorBound.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/scene_graph.h"
@@ -79,6 +80,7 @@ void NavigationNode::buildGraph() {
     }
   }
   store_ = std::make_unique<CalibrationStore>(*graph_, scene_, calibration_path_);
+  monitor_ = std::make_unique<ConsistencyMonitor>(scene_.consistency_checks);
   if (calibration_path_.empty()) {
     ROS_WARN("surgnav: no calibration file: calibrations and registrations will not be persisted");
     return;
@@ -89,6 +91,14 @@ void NavigationNode::buildGraph() {
     } else {
       ROS_INFO_STREAM("surgnav: " << line);
     }
+  }
+  for (const StoredRelation& r : store_->relations()) {
+    if (monitor_->find(r.name) == monitor_->size()) {
+      ROS_WARN_STREAM("surgnav: stored relation '" << r.name << "' has no consistency check in the scene: unused");
+      continue;
+    }
+    monitor_->setExpected(r.name, r.relation);
+    ROS_INFO_STREAM("surgnav: consistency check '" << r.name << "' armed with the relation captured " << r.relation.provenance.date);
   }
   const CalibrationLoadResult& loaded = store_->loadResult();
   switch (loaded.source) {
@@ -110,6 +120,7 @@ void NavigationNode::advertise() {
   error_bounds_publisher_ = pnh_.advertise<ErrorBound>("error_bounds", 100);
   markers_publisher_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 10);
   diagnostics_publisher_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
+  consistency_publisher_ = pnh_.advertise<Consistency>("consistency", 100);
   tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
   tf_static_broadcaster_ = std::make_unique<tf2_ros::StaticTransformBroadcaster>();
   // /tf_static follows every change of the write path, under its lock (one broadcaster call at a time).
@@ -139,6 +150,8 @@ void NavigationNode::advertise() {
   services_.push_back(pnh_.advertiseService("save_calibration", &NavigationNode::onSaveCalibration, this));
   services_.push_back(pnh_.advertiseService("lock", &NavigationNode::onLock, this));
   services_.push_back(long_pnh_.advertiseService("collect_point", &NavigationNode::onCollectPoint, this));
+  services_.push_back(long_pnh_.advertiseService("verify_point", &NavigationNode::onVerifyPoint, this));
+  services_.push_back(long_pnh_.advertiseService("capture_relation", &NavigationNode::onCaptureRelation, this));
 
   // The graph clock follows ROS time (sim time under playback), so bodies that stop reporting go STALE and
   // the watches say so even when no sample arrives.
@@ -147,6 +160,7 @@ void NavigationNode::advertise() {
   if (!(clock_rate > 0.0 && clock_rate <= 1000.0)) throw ConfigError("parameter 'clock_rate' must be in (0, 1000] Hz");
   clock_timer_ = tracker_pnh_.createTimer(ros::Duration(1.0 / clock_rate), [this](const ros::TimerEvent&) {
     followClock();
+    evaluateChecks({});
     for (auto& watch : watches_) evaluateWatch(*watch, false);
   });
   diagnostics_timer_ =

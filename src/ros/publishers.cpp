@@ -15,6 +15,14 @@ namespace surgnav {
 void NavigationNode::evaluateWatch(Watch& watch, bool publish) {
   const WatchConfig& c = watch.config;
   graph_->tryLookup(c.target, c.source, 0.0, c.point, c.confidence, watch.result);
+  if (watch.result.ok()) {
+    // A guarded watch is invalid while one of its consistency checks fails.
+    if (const CheckState* failing = monitor_->failingGuard(c.name)) {
+      watch.last_path = watch.result.path;
+      watch.result.status = LookupStatus::Inconsistent;
+      watch.result.message = failing->message;
+    }
+  }
   const LookupResult& r = watch.result;
   if (r.ok()) watch.last_path = r.path;
   const bool valid = r.ok();
@@ -35,6 +43,28 @@ void NavigationNode::evaluateWatch(Watch& watch, bool publish) {
   if (!valid) return;  // an invalid chain is never published as a pose
   watch.pose_publisher.publish(ros_conv::toPoseWithCovarianceStamped(r.T_target_source, c.target, msg.header.stamp));
   publishMarkers(watch);
+}
+
+void NavigationNode::evaluateChecks(const std::vector<FrameId>& frames) {
+  for (std::size_t i = 0; i < monitor_->size(); ++i) {
+    bool affected = frames.empty();
+    for (std::size_t k = 0; !affected && k < frames.size(); ++k) affected = monitor_->dependsOn(i, frames[k]);
+    if (!affected) continue;
+    const std::string previous_status = monitor_->state(i).status;
+    const bool changed = monitor_->evaluate(i, *graph_);
+    const CheckState& s = monitor_->state(i);
+    if (changed) {
+      if (s.consistent) {
+        ROS_INFO_STREAM("surgnav: consistency check '" << s.config.name << "' is consistent again (d2 = "
+                                                        << s.discrepancy.d2 << ")");
+      } else {
+        ROS_ERROR_STREAM("surgnav: " << s.message);
+      }
+    }
+    // On every update of its chain, and on a status change seen by the clock.
+    if (frames.empty() && s.status == previous_status) continue;
+    consistency_publisher_.publish(ros_conv::toConsistency(s));
+  }
 }
 
 void NavigationNode::publishMarkers(const Watch& watch) {
@@ -84,6 +114,7 @@ void NavigationNode::publishDiagnostics() {
     array.status.push_back(ros_conv::toDiagnosticStatus(health));
   }
   for (const auto& chain : chains_) array.status.push_back(ros_conv::toDiagnosticStatus(chain->health(graph_->now())));
+  for (std::size_t i = 0; i < monitor_->size(); ++i) array.status.push_back(ros_conv::toDiagnosticStatus(monitor_->state(i)));
   // The write path: where the calibrations came from, skipped entries, the lock.
   diagnostic_msgs::DiagnosticStatus cal;
   cal.name = "surgnav: calibration";

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "surgnav/core/consistency.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_name.h"
 #include "surgnav/core/registration.h"
@@ -110,10 +111,37 @@ bool NavigationNode::onRegisterPoints(Event<RegisterPoints>& event) {
         << " mm RMS over " << problem.fixed_points.size() << " fiducials, FLE " << r.fle_rms_used * 1e3 << " mm ("
         << toString(r.fle_source) << ")";
     for (const std::string& w : r.warnings) msg << "; warning: " << w;
+    if (req.fuse && !req.store) throw InvalidInputError("fuse needs store (it fuses with the stored registration)");
     if (req.store) {
-      const Provenance provenance = provenanceNow("paired_point", static_cast<int64_t>(problem.fixed_points.size()), r.fre_rms);
+      UncertainTransform T_fixed_moving = r.T_fixed_moving;
+      Provenance provenance = provenanceNow("paired_point", static_cast<int64_t>(problem.fixed_points.size()), r.fre_rms);
+      if (req.fuse) {
+        // The existing registration of this edge, as the graph holds it (a placeholder is nothing to fuse with).
+        const LookupResult previous = graph_->tryLookup(req.fixed_frame, req.moving_frame);
+        if (!graph_->hasFrame(req.moving_frame) || graph_->edgeKind(req.moving_frame) != EdgeKind::Static ||
+            graph_->parentOf(req.moving_frame) != req.fixed_frame || !previous.ok()) {
+          throw InvalidInputError("fuse: there is no registration '" + req.fixed_frame + "' -> '" + req.moving_frame +
+                                  "' to fuse with (store without fuse creates it)");
+        }
+        const TransformDiscrepancy d = transformDiscrepancy(T_fixed_moving, previous.T_target_source, kDefaultConfidence);
+        res.d2 = d.d2;
+        res.d2_threshold = d.threshold;
+        if (!d.consistent) {
+          std::ostringstream e;
+          e << "fuse refused: the new registration differs from the stored one by d2 = " << d.d2 << " > "
+            << d.threshold << " (" << d.translation_error * 1e3 << " mm, " << d.rotation_error * 180.0 / M_PI
+            << " deg): they are not two estimates of one transform (a moved reference, a wrong fiducial?)";
+          throw InvalidInputError(e.str());
+        }
+        T_fixed_moving = fuseEstimates(T_fixed_moving, previous.T_target_source);
+        provenance.note = "fused with the previous registration (d2 " + std::to_string(d.d2) + ")";
+        res.fused = true;
+        msg << "; fused with the stored registration (d2 " << d.d2 << " <= " << d.threshold << ")";
+        res.transform = ros_conv::toTransformMsg(T_fixed_moving.rotation(), T_fixed_moving.translation());
+        res.covariance = ros_conv::toArray36(T_fixed_moving.messageCovariance());
+      }
       msg << "; " << write("register_points", event.getCallerName(),
-                           ros_conv::toStaticEdge(req.fixed_frame, req.moving_frame, r.T_fixed_moving, provenance), true);
+                           ros_conv::toStaticEdge(req.fixed_frame, req.moving_frame, T_fixed_moving, provenance), true);
       res.stored = true;
     }
     res.success = true;
@@ -182,17 +210,68 @@ bool NavigationNode::onCalibratePivot(Event<CalibratePivot>& event) {
   });
 }
 
-bool NavigationNode::onCollectPoint(CollectPoint::Request& req, CollectPoint::Response& res) {
-  // At most kMaxLongCalls at once: the long queue has one thread more, so a further call is refused at once.
-  struct Slot {
-    std::atomic<int>& n;
-    ~Slot() { --n; }
-  } slot{long_calls_};
+bool NavigationNode::admitLongCall(std::string& message) {
   if (++long_calls_ > kMaxLongCalls) {
+    --long_calls_;
+    message = std::to_string(kMaxLongCalls) + " long calls are already running: try again when one ends";
+    return false;
+  }
+  return true;
+}
+
+namespace {
+// Releases a long-call slot (admitLongCall) on every way out of a handler.
+struct LongCallSlot {
+  std::atomic<int>& n;
+  ~LongCallSlot() { --n; }
+};
+}  // namespace
+
+StillWindow::Average NavigationNode::collectStill(const std::string& tip_frame, const std::string& reference_frame,
+                                                  const Vec3& point, double duration, double max_motion,
+                                                  double timeout) {
+  StillWindow window(duration, max_motion);
+  const ros::Time start = ros::Time::now();
+  // Under sim time the clock can stop (a bag that ended): the wall clock bounds the wait as well.
+  const ros::WallTime wall_start = ros::WallTime::now();
+  double last_stamp = -1.0;
+  std::string last_problem = "no data";
+  LookupResult r;
+  while (ros::ok()) {
+    const double wall = (ros::WallTime::now() - wall_start).toSec();
+    const double elapsed = (ros::Time::now() - start).toSec();
+    if (elapsed > timeout || wall > timeout + 2.0) {
+      throw InvalidInputError("no still window of " + std::to_string(duration) + " s within " + std::to_string(timeout) +
+                              " s for '" + tip_frame + "' in '" + reference_frame + "' (last problem: " +
+                              (wall > timeout + 2.0 && elapsed < timeout ? "ROS time stopped advancing (no /clock?)"
+                                                                         : last_problem) + ")");
+    }
+    graph_->tryLookup(reference_frame, tip_frame, 0.0, point, kDefaultConfidence, r);
+    if (!r.ok()) {
+      if (r.status == LookupStatus::UnknownFrame || r.status == LookupStatus::NotConnected ||
+          r.status == LookupStatus::InvalidArgument || r.status == LookupStatus::Uncalibrated) {
+        throw InvalidInputError(r.message);
+      }
+      last_problem = r.message;
+      window.reset();  // a gap in tracking breaks the still window
+    } else if (r.stamp != last_stamp) {
+      last_stamp = r.stamp;
+      if (window.add(r.stamp, r.point.point.position, r.point.point.covariance)) return window.average();
+      last_problem = "moving (" + std::to_string(window.motionRms() * 1e3) + " mm RMS)";
+    }
+    ros::WallDuration(0.002).sleep();
+  }
+  throw InvalidInputError("node shutting down");
+}
+
+bool NavigationNode::onCollectPoint(CollectPoint::Request& req, CollectPoint::Response& res) {
+  std::string busy;
+  if (!admitLongCall(busy)) {
     res.success = false;
-    res.message = "collect_point refused: " + std::to_string(kMaxLongCalls) + " long calls are already running";
+    res.message = "collect_point refused: " + busy;
     return true;
   }
+  LongCallSlot slot{long_calls_};
   return guarded("collect_point", res, [&] {
     checkFrameName(req.tip_frame, "field 'tip_frame'");
     checkFrameName(req.reference_frame, "field 'reference_frame'");
@@ -205,39 +284,12 @@ bool NavigationNode::onCollectPoint(CollectPoint::Request& req, CollectPoint::Re
     if (timeout < duration) throw InvalidInputError("field 'timeout' must be >= duration");
     const Vec3 point = ros_conv::toEigen(req.point);
     if (!point.allFinite()) throw InvalidInputError("field 'point' is not finite");
-    StillWindow window(duration, max_motion);
-    const ros::Time start = ros::Time::now();
-    // Under sim time the clock can stop (a bag that ended): the wall clock bounds the wait as well.
-    const ros::WallTime wall_start = ros::WallTime::now();
-    double last_stamp = -1.0;
-    std::string last_problem = "no data";
-    LookupResult r;
-    while (ros::ok()) {
-      const double wall = (ros::WallTime::now() - wall_start).toSec();
-      const double elapsed = (ros::Time::now() - start).toSec();
-      if (elapsed > timeout || wall > timeout + 2.0) {
-        throw InvalidInputError(
-            "collect_point: no still window of " + std::to_string(duration) + " s within " + std::to_string(timeout) +
-            " s for '" + req.tip_frame + "' in '" + req.reference_frame + "' (last problem: " +
-            (wall > timeout + 2.0 && elapsed < timeout ? "ROS time stopped advancing (no /clock?)" : last_problem) + ")");
-      }
-      graph_->tryLookup(req.reference_frame, req.tip_frame, 0.0, point, kDefaultConfidence, r);
-      if (!r.ok()) {
-        if (r.status == LookupStatus::UnknownFrame || r.status == LookupStatus::NotConnected ||
-            r.status == LookupStatus::InvalidArgument || r.status == LookupStatus::Uncalibrated) {
-          throw InvalidInputError(r.message);
-        }
-        last_problem = r.message;
-        window.reset();  // a gap in tracking breaks the still window
-      } else if (r.stamp != last_stamp) {
-        last_stamp = r.stamp;
-        if (window.add(r.stamp, r.point.point.position, r.point.point.covariance)) break;
-        last_problem = "moving (" + std::to_string(window.motionRms() * 1e3) + " mm RMS)";
-      }
-      ros::WallDuration(0.002).sleep();
+    StillWindow::Average a;
+    try {
+      a = collectStill(req.tip_frame, req.reference_frame, point, duration, max_motion, timeout);
+    } catch (const InvalidInputError& e) {
+      throw InvalidInputError(std::string("collect_point: ") + e.what());
     }
-    if (!ros::ok()) throw InvalidInputError("collect_point: node shutting down");
-    const StillWindow::Average a = window.average();
     res.point.header.frame_id = req.reference_frame;
     res.point.header.stamp = ros_conv::toRosTime(a.last_stamp);
     res.point.point = ros_conv::toPointMsg(a.mean);
@@ -251,6 +303,114 @@ bool NavigationNode::onCollectPoint(CollectPoint::Request& req, CollectPoint::Re
         << " samples (" << (a.last_stamp - a.first_stamp) << " s), motion " << a.motion_rms * 1e3 << " mm RMS, rms "
         << res.rms * 1e3 << " mm";
     res.message = msg.str();
+  });
+}
+
+bool NavigationNode::onVerifyPoint(VerifyPoint::Request& req, VerifyPoint::Response& res) {
+  std::string busy;
+  if (!admitLongCall(busy)) {
+    res.success = false;
+    res.message = "verify_point refused: " + busy;
+    return true;
+  }
+  LongCallSlot slot{long_calls_};
+  return guarded("verify_point", res, [&] {
+    checkFrameName(req.tip_frame, "field 'tip_frame'");
+    checkFrameName(req.image_frame, "field 'image_frame'");
+    const Vec3 landmark = ros_conv::toEigen(req.landmark);
+    if (!landmark.allFinite()) throw InvalidInputError("field 'landmark' is not finite");
+    const double confidence = req.confidence == 0.0 ? kDefaultConfidence : req.confidence;
+    const double duration = durationField(req.duration, 1.0, "duration");
+    // Refused at once while the chain is not valid: a verification needs a chain the surgeon could use.
+    const LookupResult now = graph_->tryLookup(req.image_frame, req.tip_frame);
+    if (!now.ok()) {
+      throw InvalidInputError("verify_point refused: the chain '" + req.image_frame + "' <- '" + req.tip_frame +
+                              "' is " + toString(now.status) + ": " + now.message);
+    }
+    const StillWindow::Average a =
+        collectStill(req.tip_frame, req.image_frame, Vec3::Zero(), duration, 0.5e-3, std::min(3.0 * duration, kMaxDuration));
+    const LandmarkVerification v = verifyLandmark(a.mean, a.covariance, landmark, req.landmark_rms, confidence);
+    res.measured.header.frame_id = req.image_frame;
+    res.measured.header.stamp = ros_conv::toRosTime(a.last_stamp);
+    res.measured.point = ros_conv::toPointMsg(a.mean);
+    res.distance = v.distance;
+    res.predicted_rms = v.predicted_rms;
+    res.bound = v.bound;
+    res.consistent = v.consistent;
+    res.success = true;
+    std::ostringstream msg;
+    msg << "landmark in '" << req.image_frame << "': distance " << v.distance * 1e3 << " mm, predicted RMS "
+        << v.predicted_rms * 1e3 << " mm, " << confidence * 100 << " % bound " << v.bound * 1e3 << " mm: "
+        << (v.consistent ? "consistent" : "NOT consistent (check the registration, the tip calibration, the reference)");
+    res.message = msg.str();
+    if (!v.consistent) ROS_WARN_STREAM("surgnav: verify_point: " << res.message);
+  });
+}
+
+bool NavigationNode::onCaptureRelation(Event<CaptureRelation>& event) {
+  const CaptureRelation::Request& req = event.getRequest();
+  CaptureRelation::Response& res = event.getResponse();
+  std::string busy;
+  if (!admitLongCall(busy)) {
+    res.success = false;
+    res.message = "capture_relation refused: " + busy;
+    return true;
+  }
+  LongCallSlot slot{long_calls_};
+  return guarded("capture_relation", res, [&] {
+    const std::size_t index = monitor_->find(req.name);
+    if (index == monitor_->size()) throw InvalidInputError("no consistency check named '" + req.name + "' in the scene");
+    const ConsistencyCheckConfig& check = monitor_->state(index).config;
+    const double duration = durationField(req.duration, 2.0, "duration");
+    const double timeout = std::min(3.0 * duration, kMaxDuration);
+    // The relation over a window of new stamps; a gap restarts it (the relation must be seen still and whole).
+    std::vector<UncertainTransform> samples;
+    const ros::WallTime wall_start = ros::WallTime::now();
+    double last_stamp = -1.0, first_stamp = -1.0;
+    std::string last_problem = "no data";
+    LookupResult r;
+    while (ros::ok()) {
+      if ((ros::WallTime::now() - wall_start).toSec() > timeout) {
+        throw InvalidInputError("capture_relation '" + req.name + "': no " + std::to_string(duration) +
+                                " s of valid '" + check.frame_a + "' <- '" + check.frame_b + "' within " +
+                                std::to_string(timeout) + " s (last problem: " + last_problem + ")");
+      }
+      graph_->tryLookup(check.frame_a, check.frame_b, 0.0, Vec3::Zero(), check.confidence, r);
+      if (!r.ok()) {
+        if (r.status == LookupStatus::UnknownFrame || r.status == LookupStatus::NotConnected ||
+            r.status == LookupStatus::Uncalibrated) {
+          throw InvalidInputError("capture_relation '" + req.name + "': " + r.message);
+        }
+        last_problem = r.message;
+        samples.clear();
+      } else if (r.stamp != last_stamp) {
+        last_stamp = r.stamp;
+        if (samples.empty()) first_stamp = r.stamp;
+        samples.push_back(r.T_target_source);
+        if (samples.size() >= 3 && last_stamp - first_stamp >= duration) break;
+      }
+      ros::WallDuration(0.002).sleep();
+    }
+    const TransformAverage a = averageTransforms(samples);
+    if (a.translation_spread > 1e-3 || a.rotation_spread > 0.01) {
+      throw InvalidInputError("capture_relation '" + req.name + "': the relation moved during the window (" +
+                              std::to_string(a.translation_spread * 1e3) + " mm, " +
+                              std::to_string(a.rotation_spread * 180.0 / M_PI) + " deg RMS): hold still and retry");
+    }
+    StoredRelation stored;
+    stored.name = req.name;
+    stored.relation = ros_conv::toStaticEdge(check.frame_a, check.frame_b, a.mean,
+                                             provenanceNow("capture_relation", static_cast<int64_t>(a.samples), 0.0));
+    std::vector<std::string> names;
+    for (std::size_t i = 0; i < monitor_->size(); ++i) names.push_back(monitor_->state(i).config.name);
+    const WriteResult w = store_->writeRelation(event.getCallerName(), stored, names);
+    if (!w.accepted) throw Error(w.message);
+    monitor_->setExpected(req.name, stored.relation);
+    res.transform = ros_conv::toTransformMsg(a.mean.rotation(), a.mean.translation());
+    res.covariance = ros_conv::toArray36(a.mean.messageCovariance());
+    res.success = true;
+    res.message = w.message + " (" + std::to_string(a.samples) + " samples)";
+    ROS_INFO_STREAM("surgnav: capture_relation by " << event.getCallerName() << ": " << res.message);
   });
 }
 

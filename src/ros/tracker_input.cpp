@@ -135,6 +135,7 @@ void NavigationNode::onJointState(std::size_t chain, const std_msgs::Header& hea
 }
 
 void NavigationNode::onFramesUpdated(const std::vector<FrameId>& frames) {
+  evaluateChecks(frames);  // first: a guarded watch reflects the check of the same update
   for (auto& watch : watches_) {
     if (watch->config.mode != WatchMode::OnUpdate) continue;
     const std::vector<FrameId>& path = watch->last_path;
@@ -147,6 +148,7 @@ void NavigationNode::onFramesUpdated(const std::vector<FrameId>& frames) {
 }
 
 void NavigationNode::onFrameUpdated(FrameId frame) {
+  if (monitor_->size() > 0) evaluateChecks({frame});
   for (auto& watch : watches_) {
     if (watch->config.mode != WatchMode::OnUpdate) continue;
     // Until a chain has been walked, any update may matter.

@@ -154,7 +154,7 @@ TEST(CalibrationFile, RoundTripIsExact) {
   EXPECT_FALSE(r.previous_corrupt);
   const CalibrationData back = loadCalibrationFile(path);
   expectEntriesEqual(data, back, 1e-12);
-  EXPECT_EQ(back.version, kCalibrationFormatVersion);
+  EXPECT_EQ(back.version, 1);  // no relations: version 1, readable by builds before consistency checks
   EXPECT_EQ(back.saved, r.saved);
   EXPECT_EQ(back.saved.size(), 20u);  // YYYY-MM-DDTHH:MM:SSZ
   // A second text round trip keeps the values (the rotation goes through a quaternion: last-bit noise only).
@@ -379,4 +379,25 @@ TEST(CalibrationFile, LeftoverTempFileOfACrashedSaveIsHarmless) {
   expectEntriesEqual(sampleData(3.0), loadCalibrationFile(path), 1e-12);
   expectEntriesEqual(sampleData(1.0), loadCalibrationFile(calibrationBackupPath(path)), 1e-12);
   ::unlink(leftover.c_str());
+}
+
+TEST(CalibrationFile, RelationsRoundTripAsVersionTwo) {
+  CalibrationData data = sampleData();
+  StoredRelation r;
+  r.name = "second_reference";
+  r.relation = entry("patient_ref", "patient_ref2", 2.0);
+  r.relation.provenance.method = "capture_relation";
+  data.relations.push_back(r);
+  const std::string text = serializeCalibration(data);
+  EXPECT_NE(text.find("version: 2"), std::string::npos);
+  const CalibrationData back = parseCalibration(text, "x");
+  expectEntriesEqual(data, back, 1e-12);
+  ASSERT_EQ(back.relations.size(), 1u);
+  EXPECT_EQ(back.relations[0].name, "second_reference");
+  EXPECT_LE((back.relations[0].relation.translation - r.relation.translation).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_LE((back.relations[0].relation.covariance - r.relation.covariance).cwiseAbs().maxCoeff(), 0.0);
+  // A relations section in a version 1 file is refused; two relations of one name too.
+  expectRefused(edited(text, "version: 2", "version: 1"), {"'relations' needs version 2"});
+  data.relations.push_back(r);
+  EXPECT_THROW(serializeCalibration(data), ConfigError);
 }

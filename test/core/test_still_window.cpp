@@ -5,6 +5,7 @@
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/pivot_calibration.h"
+#include "surgnav/core/rotation.h"
 #include "surgnav/core/still_window.h"
 
 using namespace surgnav;
@@ -62,4 +63,28 @@ TEST(PivotCollector, CollectsOnlyItsToolBetweenStartAndStop) {
   ASSERT_EQ(poses.size(), 3u);
   EXPECT_EQ(poses.front().t.x(), 2.0);
   EXPECT_FALSE(c.running());
+}
+
+TEST(TransformAverage, MeanCovarianceAndSpreadOfASampledRelation) {
+  // Samples of one relation with zero-mean perturbations (message convention): the mean is the truth to within
+  // the perturbations, the covariance is the per-sample one plus the scatter of the mean, the spreads are RMS.
+  const Mat3 R = expSO3(Vec3(0.2, -0.4, 0.9));
+  const Vec3 t(0.1, -0.05, 0.3);
+  const Mat6 C = Mat6::Identity() * 1e-8;
+  std::vector<UncertainTransform> samples;
+  for (int k = 0; k < 4; ++k) {
+    const double s = (k % 2 ? 1.0 : -1.0) * 1e-4;
+    const Vec3 dt(s, 0.0, 0.0), dth(0.0, 0.0, s);
+    samples.push_back(UncertainTransform::fromMessage(expSO3(dth) * R, t + dt, C));
+  }
+  const TransformAverage a = averageTransforms(samples);
+  EXPECT_EQ(a.samples, 4u);
+  EXPECT_LT((a.mean.translation() - t).norm(), 1e-15);
+  EXPECT_LT(rotationAngleBetween(a.mean.rotation(), R), 1e-12);
+  EXPECT_NEAR(a.translation_spread, 1e-4, 1e-12);
+  EXPECT_NEAR(a.rotation_spread, 1e-4, 1e-9);
+  // dx scatter: sample variance (1e-4)^2 * 4/3, divided by n = 4.
+  EXPECT_NEAR(a.mean.messageCovariance()(0, 0), 1e-8 + (1e-8 * 4.0 / 3.0) / 4.0, 1e-18);
+  EXPECT_NEAR(a.mean.messageCovariance()(1, 1), 1e-8, 1e-18);
+  EXPECT_THROW(averageTransforms({samples[0]}), InvalidInputError);
 }

@@ -21,6 +21,10 @@
 //         samples: 412                              # poses / fiducials used (>= 0)
 //         residual: 0.00031                         # RMS fit residual, m (>= 0; pivot RMS, FRE, ...)
 //         note: ""                                  # optional free text
+//   relations:                                      # version 2: the captured relations of consistency checks
+//     - name: second_reference                      # the check's name; parent = frame_a, child = frame_b
+//       parent: patient_ref                         # then the same keys as an entry
+//       ...
 //   checksum: "crc32:1a2b3c4d"                      # CRC-32 of every byte before this line
 //
 // Doubles are written with 17 significant digits, so values round-trip exactly. The checksum line is last:
@@ -47,20 +51,30 @@
 
 namespace surgnav {
 
-/// Format version written by this code; files with a higher version are refused.
-constexpr int kCalibrationFormatVersion = 1;
+/// Newest format version this code reads (and writes when there are relations; files without are version 1);
+/// files with a higher version are refused.
+constexpr int kCalibrationFormatVersion = 2;
 /// How many good previous files are kept: <file>.bak (the newest), <file>.bak.2, ... <file>.bak.5.
 constexpr int kCalibrationBackups = 5;
+
+/// The captured expectation T_a_b of a consistency check (parent = frame_a, child = frame_b).
+struct StoredRelation {
+  std::string name;
+  StaticEdge relation;
+};
 
 struct CalibrationData {
   int version = kCalibrationFormatVersion;
   std::string saved;  ///< ISO 8601 UTC time of the save that wrote the file (set by saveCalibrationFile)
   std::vector<StaticEdge> entries;
+  std::vector<StoredRelation> relations;  ///< consistency checks' captured relations (version 2)
 
   /// The entry whose child is `child`, or nullptr.
   const StaticEdge* find(const std::string& child) const;
   /// Replaces the entry with the same child, or appends it.
   void upsert(const StaticEdge& entry);
+  const StoredRelation* findRelation(const std::string& name) const;
+  void upsertRelation(const StoredRelation& relation);
   /// Removes the entry with this child; returns whether there was one.
   bool remove(const std::string& child);
 };

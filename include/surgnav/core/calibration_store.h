@@ -90,6 +90,14 @@ class CalibrationStore {
 
   WriteResult write(const WriteRequest& request);
 
+  /// The captured relation of a consistency check (not an edge of the graph): persisted (always; refused without a
+  /// calibration file, while locked, or for a name `allowed_names` does not hold), then announced through the
+  /// relation callback. Audited like a write.
+  WriteResult writeRelation(const std::string& caller, const StoredRelation& relation,
+                            const std::vector<std::string>& allowed_names);
+  /// The relations the calibration file holds (after load()).
+  std::vector<StoredRelation> relations() const;
+
   /// Write protection; audited. Returns a message for the service reply.
   std::string setLocked(bool locked, const std::string& caller);
   bool locked() const;

@@ -101,9 +101,11 @@ enum class LookupStatus {
   Extrapolation,
   Gap,              ///< bracketing samples further apart than max_interpolation_gap
   NonFinite,        ///< the figures overflowed (a covariance near 1e308): never reported as valid
+  /// Set by the node's consistency checks on a guarded watch (consistency_check.h), never by the graph.
+  Inconsistent,
 };
 /// "OK", "INVALID_ARGUMENT", "UNKNOWN_FRAME", "NOT_CONNECTED", "UNCALIBRATED", "NO_DATA", "MISSING", "STALE",
-/// "EXTRAPOLATION", "GAP", "NON_FINITE".
+/// "EXTRAPOLATION", "GAP", "NON_FINITE", "INCONSISTENT".
 const char* toString(LookupStatus status);
 
 /// What a lookup returns. Valid only when status == Ok (a result is never valid when any edge of its chain

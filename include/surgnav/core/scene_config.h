@@ -73,6 +73,12 @@
 //       joint_errors:            # per joint, all optional
 //         shoulder_pan_joint: {sigma_position: 0.0005, sigma_origin: [dx, dy, dz, drx, dry, drz]}
 //                                # rad or m about / along the axis; origin errors m, rad in the joint's parent link
+//   consistency_checks:          # redundant paths tested live (doc/conventions.md section 8, consistency_check.h)
+//     - name: second_reference   # required, [A-Za-z][A-Za-z0-9_]*
+//       frame_a: patient_ref     # required, known frames: T_a_b is captured (~capture_relation) and tested
+//       frame_b: patient_ref2
+//       confidence: 0.99         # in (0, 1); consistent while d2 <= chi2inv(confidence, 6)
+//       guards: [pointer_tip_in_ct]   # watches invalid (INCONSISTENT) while the check fails
 //   calibration_file: ~/.ros/surgnav/calibration.yaml   # "" = no persistence; "~/" = $HOME; a relative
 //                                                       # path is relative to the scene file's directory
 //   locked: false                # true = start write-protected (~lock; every write service refuses)
@@ -168,6 +174,15 @@ struct WatchConfig {
 /// Longest OpenIGTLink device name (the header's 20-byte field).
 constexpr std::size_t kMaxIgtlNameLength = 20;
 
+/// One `consistency_checks:` entry: the relation T_a_b of two frames reached by redundant paths (a second
+/// patient reference, a marker on the table, a checkpoint on the robot), captured once and tested live.
+struct ConsistencyCheckConfig {
+  std::string name;                 ///< [A-Za-z][A-Za-z0-9_]*
+  std::string frame_a, frame_b;     ///< known frames; T_a_b is tested
+  double confidence = 0.95;         ///< in (0, 1): consistent while d2 <= chi2inv(confidence, 6)
+  std::vector<std::string> guards;  ///< watches made invalid (INCONSISTENT) while the check fails
+};
+
 struct InterpolationConfig {
   double max_gap = 0.5;                    ///< s
   double extrapolation_tolerance = 0.005;  ///< s
@@ -192,6 +207,7 @@ struct SceneConfig {
   /// Robot-held tools: each chain's links are frames (kind Joint); its attachment parent -> root_link is one of
   /// static_edges.
   std::vector<KinematicChainConfig> kinematic_chains;
+  std::vector<ConsistencyCheckConfig> consistency_checks;
   std::string calibration_file;  ///< resolved path ("" = no persistence)
   bool locked = false;           ///< start write-protected
   double bound_sigmas = 3.0;

@@ -11,8 +11,10 @@
 #pragma once
 
 #include <deque>
+#include <vector>
 
 #include "surgnav/core/types.h"
+#include "surgnav/core/uncertain_transform.h"
 
 namespace surgnav {
 
@@ -53,5 +55,17 @@ class StillWindow {
   double duration_, max_motion_;
   std::deque<Sample> window_;
 };
+
+/// The average of transforms T_a_b sampled over a still window (~capture_relation): translation mean, rotation the
+/// chordal mean (SVD projection of the mean matrix), covariance (message convention, frame a) the mean of the
+/// per-sample covariances (their errors do not average out over a window) plus the scatter of the mean.
+struct TransformAverage {
+  UncertainTransform mean;
+  double translation_spread = 0.0;  ///< RMS |t_k - t_mean| (m)
+  double rotation_spread = 0.0;     ///< RMS angle between R_k and the mean (rad)
+  std::size_t samples = 0;
+};
+/// At least 2 samples (InvalidInputError otherwise).
+TransformAverage averageTransforms(const std::vector<UncertainTransform>& samples);
 
 }  // namespace surgnav

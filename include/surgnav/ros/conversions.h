@@ -27,11 +27,13 @@
 #include <ros/time.h>
 
 #include "surgnav/CalibratePivot.h"
+#include "surgnav/Consistency.h"
 #include "surgnav/ErrorBound.h"
 #include "surgnav/FrameStatus.h"
 #include "surgnav/LookupPose.h"
 #include "surgnav/RegisterPoints.h"
 #include "surgnav/core/calibration_store.h"
+#include "surgnav/core/consistency_check.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/kinematic_edges.h"
@@ -131,6 +133,10 @@ TrackerMessage toTrackerMessage(const std_msgs::Header& header, const geometry_m
 surgnav::FrameStatus toFrameStatus(const FrameInfo& frame, const std::string& topic, const EdgeRecord& record);
 /// The /diagnostics status of one tracked body.
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& health);
+/// ~consistency: one check's last evaluation.
+surgnav::Consistency toConsistency(const CheckState& state);
+/// The /diagnostics status of one consistency check.
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CheckState& state);
 /// The /diagnostics status of one kinematic chain.
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& health);
 /// A key/value pair for a DiagnosticStatus.

@@ -9,7 +9,8 @@
 // - the service queue (the global queue), two threads: the quick services (lookup, register_points,
 //   calibrate_pivot, set_transform, list_frames, save_calibration, lock).
 // - the long queue, kMaxLongCalls + 1 threads: collect_point (which waits for a still window, at most
-//   kMaxDuration s); a call beyond kMaxLongCalls running at once is refused at once.
+//   kMaxDuration s), verify_point and capture_relation; a call beyond kMaxLongCalls running at once is refused
+//   at once.
 // The frame graph and the write path (CalibrationStore) are thread-safe; the node's own shared state is the
 // pivot collector (thread-safe) and counters (atomics).
 #pragma once
@@ -28,16 +29,20 @@
 #include <tf2_ros/transform_broadcaster.h>
 
 #include "surgnav/CalibratePivot.h"
+#include "surgnav/CaptureRelation.h"
 #include "surgnav/CollectPoint.h"
 #include "surgnav/ListFrames.h"
 #include "surgnav/LookupPose.h"
 #include "surgnav/RegisterPoints.h"
 #include "surgnav/SetTransform.h"
+#include "surgnav/VerifyPoint.h"
 #include "surgnav/core/calibration_store.h"
+#include "surgnav/core/consistency_check.h"
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/pivot_calibration.h"
 #include "surgnav/core/scene_config.h"
+#include "surgnav/core/still_window.h"
 #include "surgnav/core/tracked_body.h"
 
 namespace surgnav {
@@ -107,12 +112,23 @@ class NavigationNode {
   void publishStaticTransforms(const std::vector<StaticEdge>& edges);
   void publishMarkers(const Watch& watch);
   void publishDiagnostics();
+  /// Evaluates the consistency checks an update of `frames` can change (all when empty), publishes ~consistency
+  /// and logs a check that starts or stops failing. Tracker thread.
+  void evaluateChecks(const std::vector<FrameId>& frames);
 
   // Services (services.cpp)
   bool onLookup(LookupPose::Request& req, LookupPose::Response& res);
   bool onRegisterPoints(Event<RegisterPoints>& event);
   bool onCalibratePivot(Event<CalibratePivot>& event);
   bool onCollectPoint(CollectPoint::Request& req, CollectPoint::Response& res);
+  bool onVerifyPoint(VerifyPoint::Request& req, VerifyPoint::Response& res);
+  bool onCaptureRelation(Event<CaptureRelation>& event);
+  /// The tip `point` of tip_frame in reference_frame averaged over a still window (collect_point, verify_point);
+  /// throws (naming the frames and the last problem) when none comes within the timeout.
+  StillWindow::Average collectStill(const std::string& tip_frame, const std::string& reference_frame,
+                                    const Vec3& point, double duration, double max_motion, double timeout);
+  /// Admits one long call (at most kMaxLongCalls at once); false = refused, with `message`.
+  bool admitLongCall(std::string& message);
   bool onSetTransform(Event<SetTransform>& event);
   bool onListFrames(ListFrames::Request& req, ListFrames::Response& res);
   bool onSaveCalibration(Event<std_srvs::Trigger>& event);
@@ -130,13 +146,14 @@ class NavigationNode {
   std::vector<std::unique_ptr<Body>> bodies_;
   std::vector<std::unique_ptr<Watch>> watches_;
   std::vector<std::shared_ptr<KinematicChainEdges>> chains_;
+  std::unique_ptr<ConsistencyMonitor> monitor_;
   std::vector<std::vector<FrameId>> chain_frames_;  // per chain: its link frames
   std::vector<ros::Subscriber> joint_state_subscribers_;
   PivotCollector pivot_;
   std::atomic<int> long_calls_{0};
   std::uint64_t reported_time_jumps_ = 0;  // tracker thread
 
-  ros::Publisher error_bounds_publisher_, markers_publisher_, diagnostics_publisher_;
+  ros::Publisher error_bounds_publisher_, markers_publisher_, diagnostics_publisher_, consistency_publisher_;
   std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
   std::unique_ptr<tf2_ros::StaticTransformBroadcaster> tf_static_broadcaster_;  // used under the store's lock
   std::vector<ros::ServiceServer> services_;
