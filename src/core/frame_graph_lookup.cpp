@@ -221,21 +221,27 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   out.path_names.resize(out.path.size());
   for (std::size_t k = 0; k < out.path.size(); ++k) out.path_names[k] = frames_[out.path[k]]->name;
 
-  // Placeholders first: whatever the data, a chain through one is not calibrated. Then the query time:
-  // 0 = the oldest newest sample of the buffered edges on the chain.
-  const bool latest = (time == 0.0);
-  Stamp t_query = latest ? std::numeric_limits<Stamp>::infinity() : time;
-  bool any_buffered = false;
-  for (const auto& [up, n] : {std::pair<const std::vector<FrameId>*, std::size_t>{&us, i}, {&ut, j}}) {
+  // Placeholders first, on both half-chains: whatever the data, a chain through one is not calibrated.
+  const std::pair<const std::vector<FrameId>*, std::size_t> halves[2] = {{&us, i}, {&ut, j}};
+  for (const auto& [up, n] : halves) {
     for (std::size_t k = 0; k < n; ++k) {
       const FrameId c = (*up)[k];
-      const Frame& f = *frames_[c];
-      if (f.kind == EdgeKind::Placeholder) {
+      if (frames_[c]->kind == EdgeKind::Placeholder) {
         return failLookup(out, LookupStatus::Uncalibrated,
                           "edge " + edgeNameLocked(c) + " is only a placeholder (UNCALIBRATED): register or calibrate "
                           "it first (register_points / calibrate_pivot / set_transform)", c);
       }
-      if (!latest || !f.buffered()) continue;
+    }
+  }
+  // The query time: 0 = the oldest newest sample of the buffered edges on the chain.
+  const bool latest = (time == 0.0);
+  Stamp t_query = latest ? std::numeric_limits<Stamp>::infinity() : time;
+  bool any_buffered = false;
+  for (const auto& [up, n] : halves) {
+    for (std::size_t k = 0; latest && k < n; ++k) {
+      const FrameId c = (*up)[k];
+      const Frame& f = *frames_[c];
+      if (!f.buffered()) continue;
       any_buffered = true;
       Stamp newest = 0.0;
       if (!f.newestStamp(newest)) {

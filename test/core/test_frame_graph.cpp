@@ -766,5 +766,20 @@ TEST(FrameGraph, MemoAgreesWithUnmemoizedGraph) {
   EXPECT_GT(not_ok, 100);
 }
 
+TEST(FrameGraph, UncalibratedComesBeforeNoDataOnEitherSide) {
+  // The placeholder is on the target side, the body without data on the source side: UNCALIBRATED wins.
+  FrameGraph g;
+  g.setTracked("tracker", "pointer");
+  g.setTracked("tracker", "patient_ref");
+  g.addStatic("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, -0.16));
+  StaticEdge ct;
+  ct.parent = "patient_ref";
+  ct.child = "ct";
+  ct.placeholder = true;
+  g.addStatic(ct);
+  EXPECT_EQ(g.tryLookup("ct", "pointer_tip").status, LookupStatus::Uncalibrated);
+  EXPECT_EQ(g.tryLookup("pointer_tip", "ct").status, LookupStatus::Uncalibrated);
+}
+
 }  // namespace
 }  // namespace surgnav
