@@ -310,8 +310,10 @@ std::string serializeCalibration(const CalibrationData& data) {
   return body + kChecksumKey + " \"crc32:" + sum + "\"\n";
 }
 
-CalibrationData parseCalibration(const std::string& text, const std::string& name) {
-  const YamlReader in(name);
+namespace {
+
+// The body above the checksum line, after checking that line (the last one) against the CRC-32 of the body.
+std::string verifiedBody(const std::string& text, const YamlReader& in) {
   if (text.empty()) in.fail("", "empty file");
   // The checksum line is the last line: find it, check that nothing but whitespace follows it.
   size_t pos = text.rfind(std::string("\n") + kChecksumKey);
@@ -343,6 +345,56 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
     }
   }
 
+  return body;
+}
+
+// One entry or relation (same layout; a relation has a name). Returns the edge and its name for messages.
+std::pair<StaticEdge, std::string> parseEdge(const YamlReader& in, const YAML::Node& n, std::string what, bool named,
+                                           std::string* name_out) {
+  std::vector<std::string> keys = {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"};
+  std::vector<std::string> required = {"parent", "child", "translation", "rotation", "covariance", "provenance"};
+  if (named) {
+    keys.push_back("name");
+    required.push_back("name");
+  }
+  in.checkKeys(n, what, keys, required);
+  StaticEdge e;
+  e.parent = in.string(n, "parent", what, true);
+  e.child = in.string(n, "child", what, true);
+  if (named) *name_out = in.string(n, "name", what, true);
+  what += " '" + (named ? *name_out + "' (" : "") + e.parent + " -> " + e.child + (named ? ")" : "'");
+  e.translation = in.vec3(n, "translation", what, Vec3::Zero());
+  const auto q = in.numbers(n["rotation"], "rotation (x y z w)", what, 4);
+  const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
+  if (std::abs(quat.norm() - 1.0) > kFileQuaternionTolerance) {
+    in.fail(what, "rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
+  }
+  e.rotation = quat.normalized().toRotationMatrix();
+  const auto c = in.numbers(n["covariance"], "covariance", what, 36);
+  for (int r = 0; r < 6; ++r)
+    for (int k = 0; k < 6; ++k) e.covariance(r, k) = c[6 * r + k];
+  if (YamlReader::has(n, "bounds")) {
+    const auto b = in.numbers(n["bounds"], "bounds", what, 6);
+    e.bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
+  }
+  const YAML::Node p = n["provenance"];
+  const std::string pw = what + ": provenance";
+  in.checkKeys(p, pw, {"date", "method", "samples", "residual", "note"}, {"date", "method", "samples", "residual"});
+  e.provenance.date = in.string(p, "date", pw, true);
+  e.provenance.method = in.string(p, "method", pw, true);
+  e.provenance.samples = in.integer(p, "samples", pw, 0, std::numeric_limits<int64_t>::min() / 2,
+                                    std::numeric_limits<int64_t>::max() / 2);
+  e.provenance.residual = in.number(p, "residual", pw, 0.0);
+  e.provenance.note = in.string(p, "note", pw, false);
+  validateEntry(e, what, in, n);
+  return std::make_pair(e, what);
+}
+
+}  // namespace
+
+CalibrationData parseCalibration(const std::string& text, const std::string& name) {
+  const YamlReader in(name);
+  const std::string body = verifiedBody(text, in);
   const YAML::Node root = in.load(body);
   if (!root.IsMap()) in.fail("", "not a calibration file (top level is not a map)");
   in.checkKeys(root, "top level", {"format", "version", "saved", "entries", "relations"},
@@ -357,49 +409,10 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
             root["version"]);
   }
   data.saved = in.string(root, "saved", "top level", false);
-  auto parseEdge = [&](const YAML::Node& n, std::string what, bool named, std::string* name_out) {
-    std::vector<std::string> keys = {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"};
-    std::vector<std::string> required = {"parent", "child", "translation", "rotation", "covariance", "provenance"};
-    if (named) {
-      keys.push_back("name");
-      required.push_back("name");
-    }
-    in.checkKeys(n, what, keys, required);
-    StaticEdge e;
-    e.parent = in.string(n, "parent", what, true);
-    e.child = in.string(n, "child", what, true);
-    if (named) *name_out = in.string(n, "name", what, true);
-    what += " '" + (named ? *name_out + "' (" : "") + e.parent + " -> " + e.child + (named ? ")" : "'");
-    e.translation = in.vec3(n, "translation", what, Vec3::Zero());
-    const auto q = in.numbers(n["rotation"], "rotation (x y z w)", what, 4);
-    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
-    if (std::abs(quat.norm() - 1.0) > kFileQuaternionTolerance) {
-      in.fail(what, "rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
-    }
-    e.rotation = quat.normalized().toRotationMatrix();
-    const auto c = in.numbers(n["covariance"], "covariance", what, 36);
-    for (int r = 0; r < 6; ++r)
-      for (int k = 0; k < 6; ++k) e.covariance(r, k) = c[6 * r + k];
-    if (YamlReader::has(n, "bounds")) {
-      const auto b = in.numbers(n["bounds"], "bounds", what, 6);
-      e.bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
-    }
-    const YAML::Node p = n["provenance"];
-    const std::string pw = what + ": provenance";
-    in.checkKeys(p, pw, {"date", "method", "samples", "residual", "note"}, {"date", "method", "samples", "residual"});
-    e.provenance.date = in.string(p, "date", pw, true);
-    e.provenance.method = in.string(p, "method", pw, true);
-    e.provenance.samples = in.integer(p, "samples", pw, 0, std::numeric_limits<int64_t>::min() / 2,
-                                      std::numeric_limits<int64_t>::max() / 2);
-    e.provenance.residual = in.number(p, "residual", pw, 0.0);
-    e.provenance.note = in.string(p, "note", pw, false);
-    validateEntry(e, what, in, n);
-    return std::make_pair(e, what);
-  };
   const YAML::Node entries = root["entries"];
   if (!entries.IsSequence()) in.fail("", "'entries' must be a list", entries);
   for (size_t i = 0; i < entries.size(); ++i) {
-    auto [e, what] = parseEdge(entries[i], "entry #" + std::to_string(i + 1), false, nullptr);
+    auto [e, what] = parseEdge(in, entries[i], "entry #" + std::to_string(i + 1), false, nullptr);
     if (data.find(e.child)) in.fail(what, "duplicate child frame '" + e.child + "'", entries[i]);
     data.entries.push_back(std::move(e));
   }
@@ -409,7 +422,7 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
     if (!relations.IsSequence()) in.fail("", "'relations' must be a list", relations);
     for (size_t i = 0; i < relations.size(); ++i) {
       StoredRelation r;
-      auto [e, what] = parseEdge(relations[i], "relation #" + std::to_string(i + 1), true, &r.name);
+      auto [e, what] = parseEdge(in, relations[i], "relation #" + std::to_string(i + 1), true, &r.name);
       if (data.findRelation(r.name)) in.fail(what, "duplicate relation name", relations[i]);
       r.relation = std::move(e);
       data.relations.push_back(std::move(r));

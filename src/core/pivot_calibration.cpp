@@ -77,6 +77,9 @@ double chi3Median() {
   return m;
 }
 
+// One function for the whole estimator (checks, the fit lambda, the robust outlier iteration, gates, statistics),
+// in the order of the header's derivation; the fit is a local lambda because it shares the re-orthonormalised
+// rotations and the options with the iteration around it.
 PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& poses, const PivotCalibrationOptions& o) {
   const std::size_t N = poses.size();
   if (o.min_poses < 3 || o.min_poses_after_rejection < 3 || !(o.outlier_sigmas > 0.0) || o.max_outlier_iterations < 0 ||

@@ -112,6 +112,9 @@ double predictTreRmsFwm(const std::vector<Vec3>& moving_points, double fle_rms, 
   return std::sqrt(fle_rms * fle_rms / n * (1.0 + sum / 3.0));
 }
 
+// One function for the whole estimator (validation, weighted Arun fit, optional ML refinement, residuals, FLE,
+// covariance, TRE), in sections: every quantity is used where it is derived, and the sections follow the
+// header's derivation in order. Splitting it would pass half a dozen intermediate matrices between functions.
 RegistrationResult registerPoints(const RegistrationProblem& P, const RegistrationOptions& opt) {
   const std::size_t n = P.fixed_points.size();
   if (P.moving_points.size() != n) {

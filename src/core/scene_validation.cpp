@@ -32,6 +32,8 @@ std::string num(double v) {
 
 /// The frame forest: one parent per child, known parents, no loops; rebuilds s.frames in tree order and returns
 /// the set of known frames.
+// The checks build on each other (every edge, then parents known, declared parents agreeing, loops, tree order)
+// over the same maps, so they stay in one function, in that order.
 std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>& declared, const YamlReader& in) {
   struct Edge {
     std::string parent;

@@ -76,6 +76,34 @@ SampleOutcome TrackedBody::reject(SampleOutcome outcome, std::atomic<std::uint64
   return outcome;
 }
 
+std::optional<Mat6> TrackedBody::messageCovariance(const TrackerMessage& msg, std::string& why) const {
+  if (!msg.covariance) {
+    why = "the message carries no covariance";
+    return std::nullopt;
+  }
+  Mat6 C;
+  bool all_zero = true;
+  for (int r = 0; r < 6; ++r) {
+    for (int c = 0; c < 6; ++c) {
+      C(r, c) = msg.covariance[6 * r + c];
+      all_zero = all_zero && C(r, c) == 0.0;
+    }
+  }
+  if (!C.allFinite()) {
+    why = "covariance has a non-finite entry";
+    return std::nullopt;
+  }
+  if (all_zero || C(0, 0) == -1.0) {
+    why = "covariance is " + std::string(all_zero ? "all zero" : "marked unknown (-1)") +
+          ": the driver gives no uncertainty (use error_model fixed or markers)";
+    return std::nullopt;
+  }
+  // Translation rows and columns carry the driver's length unit.
+  Vec6 s;
+  s << config_.unit_scale, config_.unit_scale, config_.unit_scale, 1.0, 1.0, 1.0;
+  return Mat6(s.asDiagonal() * C * s.asDiagonal());
+}
+
 SampleOutcome TrackedBody::refuse(SampleOutcome outcome, const std::string& reason) {
   received_.fetch_add(1, std::memory_order_relaxed);
   switch (outcome) {
@@ -130,29 +158,9 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     const Mat3 R = q.toRotationMatrix();
     std::optional<Mat6> cov;
     if (config_.error_model.type == BodyErrorModelType::Message) {
-      if (!msg.covariance) {
-        return reject(SampleOutcome::RejectedCovariance, rejected_covariance_, "the message carries no covariance");
-      }
-      Mat6 C;
-      bool all_zero = true;
-      for (int r = 0; r < 6; ++r) {
-        for (int c = 0; c < 6; ++c) {
-          C(r, c) = msg.covariance[6 * r + c];
-          all_zero = all_zero && C(r, c) == 0.0;
-        }
-      }
-      if (!C.allFinite()) {
-        return reject(SampleOutcome::RejectedCovariance, rejected_covariance_, "covariance has a non-finite entry");
-      }
-      if (all_zero || C(0, 0) == -1.0) {
-        return reject(SampleOutcome::RejectedCovariance, rejected_covariance_,
-                      "covariance is " + std::string(all_zero ? "all zero" : "marked unknown (-1)") +
-                          ": the driver gives no uncertainty (use error_model fixed or markers)");
-      }
-      // Translation rows and columns carry the driver's length unit.
-      Vec6 s;
-      s << config_.unit_scale, config_.unit_scale, config_.unit_scale, 1.0, 1.0, 1.0;
-      cov = s.asDiagonal() * C * s.asDiagonal();
+      std::string why;
+      cov = messageCovariance(msg, why);
+      if (!cov) return reject(SampleOutcome::RejectedCovariance, rejected_covariance_, why);
     } else {
       cov = modelCovariance(R);
     }

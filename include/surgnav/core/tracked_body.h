@@ -101,6 +101,8 @@ class TrackedBody {
  private:
   SampleOutcome reject(SampleOutcome outcome, std::atomic<std::uint64_t>& counter, const std::string& reason);
   double fleScale() const;  ///< (FLE used / configured FLE)^2 >= 1
+  /// The message model's covariance in metres, or none with `why` (no, non-finite, zero or "unknown" covariance).
+  std::optional<Mat6> messageCovariance(const TrackerMessage& msg, std::string& why) const;
 
   TrackedBodyConfig config_;
   bool isotropic_ = true;
