@@ -4,13 +4,18 @@
 // forward kinematics of the same chain in the same run (KDL computes no uncertainty). Both sides cycle through
 // the same 64 random joint vectors (KDL caches a joint's rotation while its value does not change).
 // Reported by scripts/run_bench.sh as "ratio kinematic_chain_vs_kdl_fk <ours / kdl>".
+// kinematic_lookup_vs_kdl_fk: the same through the frame graph, as the node answers it: the probe tip in the
+// tracker (a base registration edge, then the 9 joint edges evaluated from the buffer of joint readings at one of
+// 64 reading stamps, composed with covariance and worst-case sources, point report), memo off.
 #include <benchmark/benchmark.h>
 
+#include <memory>
 #include <random>
 #include <vector>
 
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/core/kinematic_chain.h"
+#include "surgnav/core/kinematic_edges.h"
 
 #include "../test/core/kinematic_test_helpers.h"  // the KDL chain built from the parsed joints
 
@@ -71,8 +76,40 @@ void peer(benchmark::State& state) {
   }
 }
 
+void oursThroughTheGraph(benchmark::State& state) {
+  KinematicChainConfig config;
+  config.name = "arm";
+  config.parent = "tracker";
+  config.root_link = "base_link";
+  config.tip_link = "probe_tip";
+  config.chain = std::make_shared<const KinematicChain>(arm());
+  FrameGraphConfig graph_config;
+  graph_config.memoize_lookups = false;
+  FrameGraph graph(graph_config);
+  graph.addStatic("tracker", "base_link", expSO3(Vec3(0.0, 0.0, 1.2)), Vec3(0.5, -0.2, -1.0),
+                  Mat6::Identity() * 1e-8);
+  BufferRules rules;
+  rules.max_age = 1e6;
+  auto edges = std::make_shared<KinematicChainEdges>(config, rules);
+  edges->attach(graph);
+  const std::vector<Eigen::VectorXd> qs = jointVectors(config.chain->dof());
+  const std::vector<std::string>& names = config.chain->movableJointNames();
+  for (std::size_t k = 0; k < kJointVectors; ++k) {
+    edges->insert(graph, 1.0 + 0.01 * k, names, std::vector<double>(qs[k].data(), qs[k].data() + qs[k].size()));
+  }
+  LookupResult r;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    graph.tryLookup("tracker", "probe_tip", 1.0 + 0.01 * (i++ % kJointVectors), Vec3::Zero(), 0.95, r);
+    benchmark::DoNotOptimize(r);
+  }
+  if (!r.ok()) state.SkipWithError(r.message.c_str());
+}
+
 }  // namespace
 
+BENCHMARK(oursThroughTheGraph)->Name("kinematic_lookup_vs_kdl_fk/ours");
+BENCHMARK(peer)->Name("kinematic_lookup_vs_kdl_fk/peer");
 BENCHMARK(ours)->Name("kinematic_chain_vs_kdl_fk/ours");
 BENCHMARK(peer)->Name("kinematic_chain_vs_kdl_fk/peer");
 
