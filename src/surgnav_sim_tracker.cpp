@@ -1,4 +1,5 @@
-// surgnav_sim_tracker: a simulated optical tracker for the default scene (ROS node).
+// surgnav_sim_tracker: a simulated optical tracker for the default scene, and the robot-held ultrasound probe of the
+// robot scene (ROS node).
 //
 // Publishes, at ~rate Hz, every tracked body of the scene that the scripted scenario knows (patient_ref, pointer,
 // us_probe; include/surgnav/sim/sim_scenario.h has the timeline) on the body's topic from the scene, in the
@@ -21,7 +22,8 @@
 //   hold_breath_during_pivot (bool, default true), breathing_amplitude (m, default 0.0015),
 //   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration),
 //   lost_report ("none": an occluded body publishes nothing (default); "nan": a NaN pose, as polaris-style drivers
-//       do; "stamp_zero": the last pose with header.stamp 0, as the cisst/CRTK bridges do).
+//       do; "stamp_zero": the last pose with header.stamp 0, as the cisst/CRTK bridges do),
+//   robot (bool, default true): simulate the arm when the scene has the kinematic chain 'arm' (below).
 // Bodies of message_type PoseArray share one array per topic (each at its index; NaN where a body is occluded).
 // Topics (private namespace ~ = /<node name>/):
 //   ~ground_truth/<frame> (PoseStamped, per sample, also while occluded): true pose of patient_ref, pointer,
@@ -33,9 +35,25 @@
 //       the fiducials in order (index k = "fiducial k"), positions only (orientation identity);
 //   ~phase (std_msgs/String, latched, on change): "waiting" (start_delay), "start", "pivot", "transfer",
 //       "fiducial <k>" (k 0-based), "trace", then "done" when a finite duration ends.
+// Robot (config/robot_us_scene.yaml; include/surgnav/sim/sim_robot.h has the trajectory and the error model): when the
+// scene has a kinematic chain named 'arm' with surgnav_arm6's six joints, the arm sweeps the probe over the patient
+// (the trajectory's time is the scenario time since the start, not looped) and publishes, per sample and with the
+// same stamp as the optical bodies:
+//   <joint_states_topic> (sensor_msgs/JointState): the six joints, position = true value + N(0, sigma_position^2),
+//       velocity = the true velocity;
+//   ~ground_truth/us_image (PoseStamped, frame = the chain's parent): the true image frame (the static edge
+//       'us_image' under a chain link), i.e. through the true robot: base, link and image-calibration errors drawn
+//       once from the scene's sigmas (seed), fixed for the run (noise:=false: none, and no joint noise);
+//   ~ground_truth/us_image_point (PointStamped, chain parent) and ~ground_truth/us_image_point_in_patient_ref
+//       (PointStamped, patient_ref; when patient_ref is tracked in the chain's parent frame): the true position of
+//       the point of the first watch whose source is us_image (its origin when there is none).
+// Parameters: ~robot/joint_names, ~robot/image_point ([x, y, z] in us_image, m), ~robot/base_error and
+// ~robot/image_error ([dx, dy, dz, drx, dry, drz], message convention, m, rad), ~robot/origin_errors (strings
+// "joint dx dy dz drx dry drz").
 // Parameters it sets (for scripts): ~total_duration, ~phase_names, ~phase_starts, ~phase_ends (scenario time,
 // s), ~fiducials_ct and ~fiducials_ref (flat [x0, y0, z0, x1, ...], m), ~T_patient_ref_ct
 // ([x, y, z, qx, qy, qz, qw]), ~occlusion_schedule (strings "frame start end", scenario time, s).
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <exception>
@@ -52,28 +70,22 @@
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <geometry_msgs/TransformStamped.h>
 #include <ros/ros.h>
+#include <sensor_msgs/JointState.h>
 #include <std_msgs/String.h>
-
-#include <Eigen/Eigenvalues>
 
 #include "surgnav/core/body_error_model.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/scene_config.h"
 #include "surgnav/ros/conversions.h"
-#include "surgnav/sim/sim_scenario.h"
 #include "surgnav/core/uncertain_transform.h"
+#include "surgnav/sim/sim_robot.h"
+#include "surgnav/sim/sim_scenario.h"
 
 using namespace surgnav;
 using namespace surgnav::sim;
 
 namespace {
-
-/// A square root L (L L^T = C) of a PSD matrix, robust for semi-definite ones.
-Mat6 psdSqrt(const Mat6& C) {
-  Eigen::SelfAdjointEigenSolver<Mat6> eig(0.5 * (C + C.transpose()));
-  return eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-}
 
 /// One simulated tracked body and its reusable messages.
 struct BodyOutput {
@@ -99,6 +111,111 @@ struct BodyOutput {
 struct ArrayOutput {
   ros::Publisher pub;
   geometry_msgs::PoseArray msg;
+};
+
+/// The simulated arm holding the ultrasound probe (sim_robot.h): its JointState and the ground truth of the image.
+class RobotOutput {
+ public:
+  RobotOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const SceneConfig& scene, const KinematicChainConfig& chain,
+              unsigned seed, bool noise)
+      : robot_(chain, imageEdge(scene, chain), seed, noise), noise_rng_(noiseSeed(seed)) {
+    joint_pub_ = nh.advertise<sensor_msgs::JointState>(chain.joint_states_topic, 100);
+    joint_msg_.name = robot_.chain().movableJointNames();
+    const TrackedBodyConfig* ref = scene.findTrackedBody("patient_ref");
+    with_ref_ = ref && ref->parent == chain.parent;
+    if (robot_.hasImage()) {
+      for (const WatchConfig& w : scene.watches) {
+        if (w.source == robot_.imageEdge().child) {
+          point_ = w.point;
+          break;
+        }
+      }
+      image_msg_.header.frame_id = point_msg_.header.frame_id = chain.parent;
+      point_ref_msg_.header.frame_id = "patient_ref";
+      image_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + robot_.imageEdge().child, 100);
+      point_pub_ = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/" + robot_.imageEdge().child + "_point", 100);
+      if (with_ref_) {
+        point_ref_pub_ = pnh.advertise<geometry_msgs::PointStamped>(
+            "ground_truth/" + robot_.imageEdge().child + "_point_in_patient_ref", 100);
+      }
+    } else {
+      ROS_WARN("surgnav_sim_tracker: no static edge 'us_image' under a link of chain '%s': joint states only",
+               chain.name.c_str());
+    }
+    setParameters(pnh);
+    ROS_INFO("surgnav_sim_tracker: robot '%s' (%zu joints) on %s, %s", chain.name.c_str(), joint_msg_.name.size(),
+             chain.joint_states_topic.c_str(), noise ? "drawn link/base/image errors and joint noise" : "exact");
+  }
+
+  /// One sample at scenario time t (s since the start); T_parent_ref: the true patient reference pose.
+  void publish(const ros::Time& stamp, double t, const RigidPose& T_parent_ref) {
+    robot_.trajectory().sample(t, q_, qd_);
+    if (robot_.hasImage()) {
+      const RigidPose T = robot_.imagePose(q_);
+      const Vec3 p = T * point_;
+      image_msg_.header.stamp = point_msg_.header.stamp = point_ref_msg_.header.stamp = stamp;
+      image_msg_.pose = ros_conv::toPoseMsg(T.R, T.t);
+      image_pub_.publish(image_msg_);
+      setPoint(point_msg_, p);
+      point_pub_.publish(point_msg_);
+      if (with_ref_) {
+        setPoint(point_ref_msg_, T_parent_ref.inverse() * p);
+        point_ref_pub_.publish(point_ref_msg_);
+      }
+    }
+    const Eigen::VectorXd q_read = robot_.measure(q_, noise_rng_);
+    joint_msg_.header.stamp = stamp;
+    joint_msg_.position.assign(q_read.data(), q_read.data() + q_read.size());
+    joint_msg_.velocity.assign(qd_.data(), qd_.data() + qd_.size());
+    joint_pub_.publish(joint_msg_);
+  }
+
+ private:
+  static const StaticEdge* imageEdge(const SceneConfig& scene, const KinematicChainConfig& chain) {
+    const StaticEdge* e = scene.findStaticEdge("us_image");
+    if (!e) return nullptr;
+    const std::vector<std::string> links = chain.chain->linkNames();
+    return std::find(links.begin(), links.end(), e->parent) == links.end() ? nullptr : e;
+  }
+  // The joint noise has its own stream: the optical noise sequence of a seed is the same with or without a robot.
+  static std::mt19937 noiseSeed(unsigned seed) {
+    std::seed_seq seq{seed, 0x10147u};
+    return std::mt19937(seq);
+  }
+  static void setPoint(geometry_msgs::PointStamped& m, const Vec3& p) {
+    m.point.x = p.x();
+    m.point.y = p.y();
+    m.point.z = p.z();
+  }
+  static std::vector<double> asVector(const Vec6& v) { return std::vector<double>(v.data(), v.data() + 6); }
+
+  void setParameters(ros::NodeHandle& pnh) const {
+    pnh.setParam("robot/joint_names", joint_msg_.name);
+    pnh.setParam("robot/image_point", std::vector<double>{point_.x(), point_.y(), point_.z()});
+    pnh.setParam("robot/base_error", asVector(robot_.errors().base));
+    pnh.setParam("robot/image_error", asVector(robot_.errors().image));
+    std::vector<std::string> origins;
+    const auto& joints = robot_.chain().joints();
+    for (std::size_t i = 0; i < joints.size(); ++i) {
+      const Vec6& e = robot_.errors().origin[i];
+      if (e.isZero()) continue;
+      char buf[256];
+      std::snprintf(buf, sizeof buf, "%s %.9g %.9g %.9g %.9g %.9g %.9g", joints[i].name.c_str(), e(0), e(1), e(2),
+                    e(3), e(4), e(5));
+      origins.emplace_back(buf);
+    }
+    pnh.setParam("robot/origin_errors", origins);
+  }
+
+  SimRobot robot_;
+  std::mt19937 noise_rng_;
+  bool with_ref_ = false;
+  Vec3 point_ = Vec3::Zero();
+  Eigen::VectorXd q_, qd_;
+  ros::Publisher joint_pub_, image_pub_, point_pub_, point_ref_pub_;
+  sensor_msgs::JointState joint_msg_;
+  geometry_msgs::PoseStamped image_msg_;
+  geometry_msgs::PointStamped point_msg_, point_ref_msg_;
 };
 
 geometry_msgs::Pose nanPose() {
@@ -206,12 +323,26 @@ int main(int argc, char** argv) {
         sig << 2.5e-4, 2.5e-4, 2.5e-4, 1e-3, 1e-3, 1e-3;
         out->message_cov = sig.cwiseAbs2().asDiagonal();
       }
-      out->message_cov_sqrt = psdSqrt(out->message_cov);
+      out->message_cov_sqrt = covarianceSqrt(out->message_cov);
       ROS_INFO("surgnav_sim_tracker: %s on %s (%s, %s noise)", tb.frame.c_str(), tb.topic.c_str(),
                toString(tb.message_type).c_str(), noise ? toString(em.type).c_str() : "no");
       bodies.push_back(std::move(out));
     }
-    if (bodies.empty()) throw InvalidInputError("scene '" + scene_path + "' has no body the scenario scripts");
+    std::unique_ptr<RobotOutput> robot;
+    const bool simulate_robot = param<bool>(pnh, "robot", true);
+    for (const KinematicChainConfig& chain : scene.kinematic_chains) {
+      if (chain.name == kSimArmChainName && simulate_robot) {
+        robot = std::make_unique<RobotOutput>(nh, pnh, scene, chain, static_cast<unsigned>(seed), noise);
+      } else if (chain.name == kSimArmChainName) {
+        ROS_INFO("surgnav_sim_tracker: ~robot is false: kinematic chain '%s' not simulated", chain.name.c_str());
+      } else {
+        ROS_WARN("surgnav_sim_tracker: the scenario does not script kinematic chain '%s' (topic %s): not simulated",
+                 chain.name.c_str(), chain.joint_states_topic.c_str());
+      }
+    }
+    if (bodies.empty() && !robot) {
+      throw InvalidInputError("scene '" + scene_path + "' has no body or robot the scenario scripts");
+    }
 
     // ----- ground truth that does not change: latched -----
     ros::Publisher phase_pub = pnh.advertise<std_msgs::String>("phase", 1, true);
@@ -414,6 +545,7 @@ int main(int argc, char** argv) {
       tip_ct_msg.point.y = truth.tip_ct.y();
       tip_ct_msg.point.z = truth.tip_ct.z();
       tip_ct_pub.publish(tip_ct_msg);
+      if (robot) robot->publish(stamp, elapsed, truth.pose(SimBody::PatientRef));
     }
 
     if (ros::ok()) {
