@@ -219,7 +219,7 @@ foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
   install(TARGETS ${name} RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 endforeach()
 catkin_install_python(PROGRAMS
-  scripts/convert_real_data.py scripts/demo_session.py scripts/plus_landmark_registration.py
+  scripts/convert_real_data.py scripts/demo_session.py scripts/demo_robot_session.py scripts/plus_landmark_registration.py
   scripts/igtl_latency_client.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})

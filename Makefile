@@ -1,6 +1,7 @@
 # surgnav: the README's commands.
 #   make test   install what is missing, build (warnings are errors when CI=true), run every gtest and rostest
-#   make demo   the same set-up, then the main job (make demo igtl=true: also serve 3D Slicer, doc/slicer.md)
+#   make demo   the same set-up, then the main job (make demo igtl=true: also serve 3D Slicer, doc/slicer.md;
+#               make demo SCENARIO=robot: the robot-held ultrasound probe, doc/robot.md)
 #   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
@@ -32,8 +33,9 @@ test: build
 	@bash scripts/run_tests.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 igtl ?= false
+SCENARIO ?= default
 demo: build
-	@IGTL=$(igtl) bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
+	@IGTL=$(igtl) SCENARIO=$(SCENARIO) bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 # The documented real-data run: PLUS landmark registration from a playback of the recording.
 real-data: build
