@@ -133,10 +133,10 @@ TEST(SimArmTrajectory, StartsAtRestAndStaysWithinTheUrdfLimits) {
   for (int i = 0; i < 6; ++i) {
     EXPECT_NEAR(hi[i] - lo[i], 2.0 * std::abs(traj.config().amplitude[i]), 1e-3) << SimArmTrajectory::jointNames()[i];
   }
-  // Far within the limits: a slow sweep (< 0.1 rad/s everywhere).
+  // Far within the limits: a slow sweep (< 0.07 rad/s everywhere, as sim_robot.h says).
   double max_speed = 0.0;
   for (double t = 0.0; t < 120.0; t += 0.01) max_speed = std::max(max_speed, traj.velocity(t).cwiseAbs().maxCoeff());
-  EXPECT_LT(max_speed, 0.1);
+  EXPECT_LT(max_speed, 0.07);
 }
 
 TEST(SimArmTrajectory, RefusesBadConfigNamingTheField) {

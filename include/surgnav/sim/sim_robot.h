@@ -3,10 +3,10 @@
 //
 // Trajectory (SimArmTrajectory): joint space, q(t) = home + A sin(2 pi s(t) / P) per joint, with the time warp
 // s(t) = t^2 / (2 r) for t < r and t - r / 2 after, so the arm starts at rest at home and its velocities ramp up
-// linearly over r s (positions and velocities continuous). At the defaults the shoulder pan sweeps the probe
-// +-4 cm along the patient (20 s period), shoulder lift and elbow move it in and out by about 1 cm, and the wrist
-// rocks it by up to 7 deg; the tip stays within about 1 cm of the skin. Joint speeds stay below 0.06 rad/s
-// (the URDF allows 3.15). The home configuration puts the probe tip on the skin at tracker (0.15, -0.15, -1.435),
+// linearly over r s (positions and velocities continuous). At the defaults the shoulder pan (20 s period) and the
+// wrist sweep the image over about 12 cm along the patient, shoulder lift and elbow move it in and out by about
+// 1 cm, and the wrist tilts the probe by up to 7 deg; the tip stays within about 1 cm of the skin. Joint speeds
+// stay below 0.07 rad/s (the URDF allows 3.15). The home configuration puts the probe tip on the skin at tracker (0.15, -0.15, -1.435),
 // probe axis pointing down (-z), for the robot scene's base registration; a scene with another base puts the
 // sweep elsewhere.
 //
