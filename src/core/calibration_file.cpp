@@ -63,13 +63,7 @@ void validateEntry(const StaticEdge& e, const std::string& where, const YamlRead
   if (e.parent == e.child) in.fail(name, "parent and child are the same frame", at);
   if (e.placeholder) in.fail(name, "a placeholder cannot be stored (it stands for a missing calibration)", at);
   try {
-    checkRotation(e.rotation, "rotation");
-    checkFinite(e.translation, "translation");
-    checkCovariance(e.covariance, "covariance");
-    if (e.bounds) {
-      checkFinite(*e.bounds, "bounds");
-      if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-    }
+    checkStaticEdgeValues(e);
   } catch (const InvalidInputError& ex) {
     in.fail(name, ex.what(), at);
   }

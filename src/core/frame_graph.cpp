@@ -193,18 +193,6 @@ UncertainTransform validatedStaticEdge(const StaticEdge& e, double bound_sigmas)
   }
 }
 
-StaticEdge describe(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                    const Provenance& provenance) {
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = T.rotation();
-  e.translation = T.translation();
-  e.covariance = T.messageCovariance();
-  e.provenance = provenance;
-  return e;
-}
-
 StaticEdge describe(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
                     const Mat6& covariance, const std::optional<Vec6>& bounds, const Provenance& provenance) {
   StaticEdge e;
@@ -229,12 +217,12 @@ void FrameGraph::replaceStatic(const StaticEdge& edge) {
 
 void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
                            const Provenance& provenance) {
-  setStaticImpl(describe(parent, child, T, provenance), T, false);
+  setStaticImpl(makeStaticEdge(parent, child, T, provenance), T, false);
 }
 
 void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
                                const Provenance& provenance) {
-  setStaticImpl(describe(parent, child, T, provenance), T, true);
+  setStaticImpl(makeStaticEdge(parent, child, T, provenance), T, true);
 }
 
 void FrameGraph::addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,

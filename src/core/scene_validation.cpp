@@ -189,13 +189,7 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
   for (const auto& e : s.static_edges) {
     const std::string entry = "static edge '" + e.parent + " -> " + e.child + "'";
     try {
-      checkRotation(e.rotation, "rotation");
-      checkFinite(e.translation, "translation");
-      checkCovariance(e.covariance, "covariance");
-      if (e.bounds) {
-        checkFinite(*e.bounds, "bounds");
-        if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-      }
+      checkStaticEdgeValues(e);
     } catch (const InvalidInputError& ex) {
       in.fail(entry, ex.what());
     }

@@ -266,18 +266,6 @@ StaticEdge toStaticEdge(const std::string& parent, const std::string& child, con
   return e;
 }
 
-StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                        const Provenance& provenance) {
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = T.rotation();
-  e.translation = T.translation();
-  e.covariance = T.messageCovariance();
-  e.provenance = provenance;
-  return e;
-}
-
 geometry_msgs::TransformStamped toTransformStamped(const RigidPose& T, const std::string& parent,
                                                    const std::string& child, const ros::Time& stamp) {
   geometry_msgs::TransformStamped ts;

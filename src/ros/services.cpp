@@ -141,7 +141,7 @@ bool NavigationNode::onRegisterPoints(Event<RegisterPoints>& event) {
         res.covariance = ros_conv::toArray36(T_fixed_moving.messageCovariance());
       }
       msg << "; " << write("register_points", event.getCallerName(),
-                           ros_conv::toStaticEdge(req.fixed_frame, req.moving_frame, T_fixed_moving, provenance), true);
+                           makeStaticEdge(req.fixed_frame, req.moving_frame, T_fixed_moving, provenance), true);
       res.stored = true;
     }
     res.success = true;
@@ -202,7 +202,7 @@ bool NavigationNode::onCalibratePivot(Event<CalibratePivot>& event) {
     if (req.store) {
       const Provenance provenance = provenanceNow("pivot", r.poses_used, r.residual_rms);
       msg << "; " << write("calibrate_pivot", event.getCallerName(),
-                           ros_conv::toStaticEdge(req.tool_frame, req.tip_frame, tipTransform(r), provenance), true);
+                           makeStaticEdge(req.tool_frame, req.tip_frame, tipTransform(r), provenance), true);
       res.stored = true;
     }
     res.success = true;
@@ -399,8 +399,8 @@ bool NavigationNode::onCaptureRelation(Event<CaptureRelation>& event) {
     }
     StoredRelation stored;
     stored.name = req.name;
-    stored.relation = ros_conv::toStaticEdge(check.frame_a, check.frame_b, a.mean,
-                                             provenanceNow("capture_relation", static_cast<int64_t>(a.samples), 0.0));
+    stored.relation = makeStaticEdge(check.frame_a, check.frame_b, a.mean,
+                                     provenanceNow("capture_relation", static_cast<int64_t>(a.samples), 0.0));
     std::vector<std::string> names;
     for (std::size_t i = 0; i < monitor_->size(); ++i) names.push_back(monitor_->state(i).config.name);
     const WriteResult w = store_->writeRelation(event.getCallerName(), stored, names);

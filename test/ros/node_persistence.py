@@ -8,7 +8,6 @@ import atexit
 import os
 import shutil
 import signal
-import subprocess
 import tempfile
 import threading
 import time
@@ -17,61 +16,14 @@ import uuid
 
 import rospy
 import rostest
-from geometry_msgs.msg import Point, Quaternion, Transform, Vector3
+from node_process import NodeProcess, diag_cov, transform
+from geometry_msgs.msg import Point
 from std_srvs.srv import Trigger
 from surgnav.srv import ListFrames, LookupPose, RegisterPoints, SetTransform
 
 SCENE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'test_scene.yaml')
 LOG_DIR = tempfile.mkdtemp(prefix='surgnav_rt_persistence_')
 atexit.register(shutil.rmtree, LOG_DIR, True)  # node logs (failures quote them)
-
-
-class Node:
-    """A surgnav_node process with its own name and calibration file."""
-
-    def __init__(self, name, calibration_file):
-        self.name = name
-        self.log_path = os.path.join(LOG_DIR, name + '.log')
-        self.log = open(self.log_path, 'w')
-        # rosrun execs the binary: the Popen pid is the node itself (SIGKILL reaches it).
-        self.proc = subprocess.Popen(
-            ['rosrun', 'surgnav', 'surgnav_node', '__name:=' + name, '_scene:=' + SCENE,
-             '_calibration_file:=' + calibration_file],
-            stdout=self.log, stderr=subprocess.STDOUT)
-        self.ns = '/' + name + '/'
-
-    def wait_ready(self, timeout=20.0):
-        rospy.wait_for_service(self.ns + 'lookup', timeout=timeout)
-        rospy.wait_for_service(self.ns + 'set_transform', timeout=timeout)
-
-    def service(self, name, srv_type):
-        return rospy.ServiceProxy(self.ns + name, srv_type)
-
-    def stop(self, sig=signal.SIGINT, timeout=10.0):
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-
-    def output(self):
-        with open(self.log_path) as f:
-            return f.read()
-
-
-def transform(t, q=(0.0, 0.0, 0.0, 1.0)):
-    return Transform(translation=Vector3(*t), rotation=Quaternion(*q))
-
-
-def diag_cov(st, sr):
-    c = [0.0] * 36
-    for i in range(3):
-        c[7 * i] = st * st
-        c[7 * (i + 3)] = sr * sr
-    return c
 
 
 class TestPersistence(unittest.TestCase):
@@ -89,7 +41,8 @@ class TestPersistence(unittest.TestCase):
                 pass
 
     def start(self, tag):
-        n = Node('surgnav_%s_%s' % (tag, uuid.uuid4().hex[:6]), self.calibration)
+        n = NodeProcess('surgnav_%s_%s' % (tag, uuid.uuid4().hex[:6]), SCENE, self.calibration, LOG_DIR,
+                        ready_services=('lookup', 'set_transform'))
         self.nodes.append(n)
         try:
             n.wait_ready()

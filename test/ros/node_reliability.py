@@ -16,7 +16,6 @@ import math
 import os
 import shutil
 import signal
-import subprocess
 import tempfile
 import threading
 import time
@@ -25,8 +24,9 @@ import uuid
 
 import rospy
 import rostest
+from node_process import NodeProcess, diag_cov, transform
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, Vector3
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from std_srvs.srv import SetBool, Trigger
 from surgnav.msg import ErrorBound
 from surgnav.srv import (CalibratePivot, CollectPoint, ListFrames, LookupPose, RegisterPoints,
@@ -39,52 +39,6 @@ DEFAULT_SCENE = os.path.join(HERE, '..', '..', 'config', 'default_scene.yaml')
 LOG_DIR = tempfile.mkdtemp(prefix='surgnav_rt_reliability_')
 atexit.register(shutil.rmtree, LOG_DIR, True)
 NAN = float('nan')
-
-
-class Node:
-    """A surgnav_node process with its own name and calibration file."""
-
-    def __init__(self, name, scene, calibration_file):
-        self.name = name
-        self.log_path = os.path.join(LOG_DIR, name + '.log')
-        self.log = open(self.log_path, 'w')
-        self.proc = subprocess.Popen(
-            ['rosrun', 'surgnav', 'surgnav_node', '__name:=' + name, '_scene:=' + scene,
-             '_calibration_file:=' + calibration_file], stdout=self.log, stderr=subprocess.STDOUT)
-        self.ns = '/' + name + '/'
-
-    def wait_ready(self, timeout=20.0):
-        rospy.wait_for_service(self.ns + 'lookup', timeout=timeout)
-        rospy.wait_for_service(self.ns + 'collect_point', timeout=timeout)
-
-    def service(self, name, srv_type):
-        return rospy.ServiceProxy(self.ns + name, srv_type)
-
-    def stop(self, sig=signal.SIGINT, timeout=10.0):
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-
-    def output(self):
-        with open(self.log_path) as f:
-            return f.read()
-
-
-def transform(t, q=(0.0, 0.0, 0.0, 1.0)):
-    return Transform(translation=Vector3(*t), rotation=Quaternion(*q))
-
-
-def diag_cov(st, sr):
-    c = [0.0] * 36
-    for i in range(3):
-        c[7 * i] = st * st
-        c[7 * (i + 3)] = sr * sr
-    return c
 
 
 class Streamer:
@@ -143,8 +97,9 @@ class TestReliability(unittest.TestCase):
             n.stop(signal.SIGKILL)
 
     def start(self, tag, scene=TEST_SCENE, calibration=None):
-        n = Node('surgnav_%s_%s' % (tag, uuid.uuid4().hex[:6]), scene,
-                 self.calibration if calibration is None else calibration)
+        n = NodeProcess('surgnav_%s_%s' % (tag, uuid.uuid4().hex[:6]), scene,
+                        self.calibration if calibration is None else calibration, LOG_DIR,
+                        ready_services=('lookup', 'collect_point'))
         self.nodes.append(n)
         try:
             n.wait_ready()

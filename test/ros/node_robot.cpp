@@ -78,6 +78,14 @@ class NodeRobot : public ::testing::Test {
     }, 10.0)) << "the node did not connect to the test's topics";
   }
 
+  // The spinner's threads may be inside a callback when a test ends: stop the subscriptions (shutdown waits for a
+  // running callback) before the maps and the mutex they touch are destroyed (members go in reverse order).
+  void TearDown() override {
+    tf_sub_.shutdown();
+    diag_sub_.shutdown();
+    eb_sub_.shutdown();
+  }
+
   /// Waits (bounded) for a predicate over the received messages; false on timeout.
   bool waitUntil(const std::function<bool()>& done, double timeout) {
     const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout);

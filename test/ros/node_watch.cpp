@@ -57,6 +57,13 @@ class NodeWatch : public ::testing::Test {
     }, 10.0)) << "the node did not connect to the test's topics";
   }
 
+  // The spinner's threads may be inside a callback when a test ends: stop the subscriptions (shutdown waits for a
+  // running callback) before the vectors and the mutex they touch are destroyed (members go in reverse order).
+  void TearDown() override {
+    eb_sub_.shutdown();
+    pose_sub_.shutdown();
+  }
+
   /// Waits (polling a predicate, bounded) for the node's answer; false on timeout.
   bool waitUntil(const std::function<bool()>& done, double timeout) {
     const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(timeout);

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "surgnav/core/types.h"
+#include "surgnav/core/uncertain_transform.h"
 
 namespace surgnav {
 
@@ -37,5 +38,13 @@ struct StaticEdge {
   /// "'parent' -> 'child'" for messages.
   std::string name() const { return "'" + parent + "' -> '" + child + "'"; }
 };
+
+/// The edge T_parent_child = T with its covariance in the message convention and no bounds.
+StaticEdge makeStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
+                          const Provenance& provenance);
+
+/// Throws InvalidInputError naming the field unless the rotation is proper, the translation finite, the
+/// covariance symmetric PSD and the bounds (if any) finite and >= 0. Names are the caller's rule.
+void checkStaticEdgeValues(const StaticEdge& e);
 
 }  // namespace surgnav

@@ -112,9 +112,6 @@ UncertainTransform toUncertainTransform(const geometry_msgs::Transform& tf, cons
 StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const geometry_msgs::Transform& tf,
                         const boost::array<double, 36>& covariance, const boost::array<double, 6>& bounds,
                         const std::string& what, double unit_tolerance = 1e-2);
-/// A static edge from an UncertainTransform (its message covariance; bounds from its sources are not kept).
-StaticEdge toStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                        const Provenance& provenance);
 /// An exact T_parent_child (a tracker sample) as a TransformStamped.
 geometry_msgs::TransformStamped toTransformStamped(const RigidPose& T, const std::string& parent,
                                                    const std::string& child, const ros::Time& stamp);
