@@ -11,6 +11,8 @@ add_compile_options(-Wall -Wextra)
 if(SURGNAV_WERROR)
   add_compile_options(-Werror)
 endif()
+# Sanitizer / fuzzing builds (make sanitize, make fuzz): flags for every target, off by default.
+include(cmake/Sanitizers.cmake)
 
 set(SURGNAV_ROS_COMPONENTS
   roscpp std_msgs std_srvs geometry_msgs visualization_msgs diagnostic_msgs
@@ -204,6 +206,16 @@ if(benchmark_FOUND)
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
     add_dependencies(surgnav_benchmarks ${name})
   endforeach()
+endif()
+
+# ---------------------------------------------------------------------------------------------------
+# Sanitizer builds (cmake/Sanitizers.cmake): their optimisation level also for surgnav_core (its -O3 comes later on
+# the command line than the directory options); libFuzzer targets (make fuzz; -DSURGNAV_FUZZ=ON with clang): test/fuzz/.
+if(SURGNAV_SANITIZE)
+  target_compile_options(surgnav_core PRIVATE ${SURGNAV_SANITIZE_OPTIONS})
+endif()
+if(SURGNAV_FUZZ)
+  add_subdirectory(test/fuzz)
 endif()
 
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})

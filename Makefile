@@ -43,3 +43,21 @@ bench: configure
 
 clean:
 	rm -rf $(BUILD_DIR) $(DEVEL_DIR) $(BUILD_DIR)-configure.log
+
+# ---------------------------------------------------------------------------------------------------
+# Sanitizers and fuzzing (doc/reliability.md), each in build dirs of its own (build-asan/, build-tsan/,
+# build-fuzz/ with devel-*/ beside them), never in build/:
+#   make sanitize       ASan+UBSan: core, sim and ROS-unit tests; TSan: the frame-graph concurrency tests
+#   make sanitize-core  ASan+UBSan core tests only (the CI-sized part)
+#   make fuzz           the libFuzzer targets of test/fuzz (clang 14), FUZZ_SECONDS each (default 60)
+FUZZ_SECONDS ?= 60
+.PHONY: sanitize sanitize-core fuzz
+sanitize: deps
+	@bash scripts/run_sanitize.sh all
+
+sanitize-core: deps
+	@bash scripts/run_sanitize.sh core
+
+fuzz:
+	@bash scripts/install_deps.sh scripts/debian_packages_fuzz.txt
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) bash scripts/run_fuzz.sh
