@@ -51,8 +51,8 @@ configure() {
   if ! cmake -S "$repo" -B "$build" -DCMAKE_C_COMPILER="$cc" -DCMAKE_CXX_COMPILER="$cxx" \
       -DPYTHON_EXECUTABLE=/usr/bin/python3 -DPython3_EXECUTABLE=/usr/bin/python3 -DCATKIN_DEVEL_PREFIX="$devel" \
       -DCATKIN_ENABLE_TESTING=ON -DCMAKE_BUILD_TYPE="$build_type" -DSURGNAV_WERROR="$werror" \
-      -DSURGNAV_SANITIZE="$sanitizers" > "$build-configure.log" 2>&1; then
-    cat "$build-configure.log"
+      -DSURGNAV_SANITIZE="$sanitizers" > "$build/configure.log" 2>&1; then
+    cat "$build/configure.log"
     return 1
   fi
 }
