@@ -54,6 +54,36 @@ std::string flowList(It begin, It end) {
 
 std::string entryName(const StaticEdge& e) { return "entry '" + e.parent + " -> " + e.child + "'"; }
 
+/// Whether the YAML emitter writes `s` back unchanged: well-formed UTF-8 (no stray or overlong bytes, surrogates or
+/// code points above U+10FFFF) without the noncharacters U+FDD0..U+FDEF and U+xxFFFE/F, all of which the emitter
+/// silently replaces with U+FFFD (a frame name or note would change on the next save).
+bool isPreservedUtf8(const std::string& s) {
+  static const uint32_t kMinimum[5] = {0, 0, 0x80, 0x800, 0x10000};
+  for (std::size_t i = 0; i < s.size();) {
+    const unsigned char lead = static_cast<unsigned char>(s[i]);
+    if (lead < 0x80) {
+      ++i;
+      continue;
+    }
+    int length = 0;
+    if (lead >= 0xC2 && lead <= 0xDF) length = 2;
+    else if (lead >= 0xE0 && lead <= 0xEF) length = 3;
+    else if (lead >= 0xF0 && lead <= 0xF4) length = 4;
+    if (length == 0 || i + length > s.size()) return false;
+    uint32_t cp = lead & (0x7Fu >> length);
+    for (int k = 1; k < length; ++k) {
+      const unsigned char next = static_cast<unsigned char>(s[i + k]);
+      if ((next & 0xC0u) != 0x80u) return false;
+      cp = (cp << 6) | (next & 0x3Fu);
+    }
+    if (cp < kMinimum[length] || cp > 0x10FFFF || (cp >= 0xD800 && cp <= 0xDFFF) || (cp >= 0xFDD0 && cp <= 0xFDEF) ||
+        (cp & 0xFFFEu) == 0xFFFEu)
+      return false;
+    i += length;
+  }
+  return true;
+}
+
 void validateEntry(const StaticEdge& e, const std::string& where, const YamlReader& in,
                    const YAML::Node& at = YAML::Node()) {
   const std::string name = where.empty() ? entryName(e) : where;
@@ -62,6 +92,14 @@ void validateEntry(const StaticEdge& e, const std::string& where, const YamlRead
   if (e.parent.empty() || e.child.empty()) in.fail(name, "parent and child must be non-empty", at);
   if (e.parent == e.child) in.fail(name, "parent and child are the same frame", at);
   if (e.placeholder) in.fail(name, "a placeholder cannot be stored (it stands for a missing calibration)", at);
+  const auto checkText = [&](const std::string& text, const char* field) {
+    if (!isPreservedUtf8(text)) in.fail(name, std::string(field) + " is not valid UTF-8 text", at);
+  };
+  checkText(e.parent, "parent");
+  checkText(e.child, "child");
+  checkText(e.provenance.date, "provenance date");
+  checkText(e.provenance.method, "provenance method");
+  checkText(e.provenance.note, "provenance note");
   try {
     checkRotation(e.rotation, "rotation");
     checkFinite(e.translation, "translation");
@@ -323,6 +361,7 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
             root["version"]);
   }
   data.saved = in.string(root, "saved", "top level", false);
+  if (!isPreservedUtf8(data.saved)) in.fail("top level", "'saved' is not valid UTF-8 text", root["saved"]);
   const YAML::Node entries = root["entries"];
   if (!entries.IsSequence()) in.fail("", "'entries' must be a list", entries);
   for (size_t i = 0; i < entries.size(); ++i) {

@@ -35,7 +35,12 @@ Vec3 checkedVector(double x, double y, double z, double scale, const std::string
     throw InvalidInputError(what + ": " + field + " is not finite: (" + fmt(x) + ", " + fmt(y) + ", " + fmt(z) +
                             ")");
   }
-  return scale * v;
+  const Vec3 scaled = scale * v;
+  if (!scaled.allFinite()) {
+    throw InvalidInputError(what + ": " + field + " (" + fmt(x) + ", " + fmt(y) + ", " + fmt(z) +
+                            ") times the unit scale " + fmt(scale) + " overflows");
+  }
+  return scaled;
 }
 
 std::string joinWarnings(const std::vector<std::string>& warnings) {
@@ -106,9 +111,9 @@ Quat toUnitQuaternion(const geometry_msgs::Quaternion& q, const std::string& wha
     throw InvalidInputError(what + ": " + field + " quaternion is not finite: (x, y, z, w) = (" + fmt(q.x) + ", " +
                             fmt(q.y) + ", " + fmt(q.z) + ", " + fmt(q.w) + ")");
   }
-  if (!std::isfinite(unit_tolerance) || unit_tolerance < 0.0) {
-    throw InvalidInputError(what + ": quaternion unit tolerance must be finite and >= 0, got " +
-                            fmt(unit_tolerance));
+  // Below 1, so that an accepted norm is > 0: a tolerance of 1 or more would admit the zero quaternion (NaN).
+  if (!(unit_tolerance >= 0.0 && unit_tolerance < 1.0)) {
+    throw InvalidInputError(what + ": quaternion unit tolerance must be in [0, 1), got " + fmt(unit_tolerance));
   }
   Quat e = toEigen(q);
   const double norm = e.norm();
@@ -208,9 +213,13 @@ Mat3 toMat3(const std::vector<double>& a, const std::string& what) {
 
 Mat6 scaledCovariance(const boost::array<double, 36>& a, double scale) {
   checkScale(scale, "covariance");
+  const Mat6 C = toMat6(a);
+  if (!C.allFinite()) throw InvalidInputError("covariance has a non-finite entry");
   Vec6 s;
   s << scale, scale, scale, 1.0, 1.0, 1.0;
-  return s.asDiagonal() * toMat6(a) * s.asDiagonal();
+  const Mat6 scaled = s.asDiagonal() * C * s.asDiagonal();
+  if (!scaled.allFinite()) throw InvalidInputError("covariance scaled by " + fmt(scale) + " overflows");
+  return scaled;
 }
 
 // ----- UncertainTransform <-> messages -----
@@ -243,7 +252,13 @@ UncertainTransform toUncertainTransform(const geometry_msgs::Transform& tf, cons
   const Mat6 C = toMat6(cov);
   try {
     checkCovariance(C, what + " covariance");
-    return UncertainTransform::fromMessage(pose.R, pose.t, C, bounds, bound_sigmas);
+    UncertainTransform T = UncertainTransform::fromMessage(pose.R, pose.t, C, bounds, bound_sigmas);
+    // Entries near DBL_MAX pass checkCovariance but overflow when rotated between the two conventions.
+    if (!T.covariance().allFinite() || !T.messageCovariance().allFinite()) {
+      throw InvalidInputError(what + ": covariance overflows when rotated (largest entry " +
+                              fmt(C.cwiseAbs().maxCoeff()) + ")");
+    }
+    return T;
   } catch (const InvalidInputError& e) {
     const std::string msg = e.what();
     if (msg.compare(0, what.size(), what) == 0) throw;

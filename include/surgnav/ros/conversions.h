@@ -55,13 +55,15 @@ geometry_msgs::Quaternion toQuaternionMsg(const Quat& q);
 
 // ----- rigid transforms (surgnav::RigidPose, types.h) -----
 /// Validated, normalised unit quaternion from a message: finite, | |q| - 1 | <= unit_tolerance, else
-/// InvalidInputError "<what>: <field> quaternion norm 0.5 differs from 1 by more than 0.01".
+/// InvalidInputError "<what>: <field> quaternion norm 0.5 differs from 1 by more than 0.01". unit_tolerance must be
+/// in [0, 1) (InvalidInputError otherwise: 1 or more would admit the zero quaternion).
 Quat toUnitQuaternion(const geometry_msgs::Quaternion& q, const std::string& what, const std::string& field,
                       double unit_tolerance = 1e-2);
 
 /// Rigid pose from a message (position / orientation), translation multiplied by `scale` (finite, > 0).
 /// Throws InvalidInputError naming `what` and the field (position, orientation) on NaN/Inf or a quaternion
-/// whose norm differs from 1 by more than unit_tolerance; a near-unit quaternion is normalised.
+/// whose norm differs from 1 by more than unit_tolerance, or a translation that overflows when scaled; a near-unit
+/// quaternion is normalised.
 RigidPose toRigid(const geometry_msgs::Pose& pose, const std::string& what, double scale = 1.0,
                   double unit_tolerance = 1e-2);
 /// As above for a Transform (fields translation / rotation).
@@ -86,6 +88,7 @@ Mat6 toMat6(const std::vector<double>& a, const std::string& what);
 Mat3 toMat3(const std::vector<double>& a, const std::string& what);
 /// Covariance of a pose whose translation is multiplied by `scale` (e.g. 1e-3 for a tracker in mm): the
 /// translation block scales by scale^2, the translation-rotation blocks by scale, the rotation block not at all.
+/// InvalidInputError for a non-finite entry or scale, or a scaled covariance that overflows.
 Mat6 scaledCovariance(const boost::array<double, 36>& a, double scale);
 
 // ----- UncertainTransform <-> messages -----
@@ -97,8 +100,9 @@ geometry_msgs::PoseWithCovarianceStamped toPoseWithCovarianceStamped(const Uncer
                                                                      const std::string& frame,
                                                                      const ros::Time& stamp);
 /// A measured edge from a Transform and its message-convention covariance (and optional per-component bounds,
-/// same convention). Validates the transform (see toRigid), the covariance (finite, symmetric, PSD) and the
-/// bounds; InvalidInputError names `what` and the field.
+/// same convention). Validates the transform (see toRigid), the covariance (finite, symmetric, PSD, and finite in
+/// both conventions: entries near DBL_MAX overflow when rotated) and the bounds; InvalidInputError names `what` and
+/// the field.
 UncertainTransform toUncertainTransform(const geometry_msgs::Transform& tf, const boost::array<double, 36>& cov,
                                         const std::string& what,
                                         const std::optional<Vec6>& bounds = std::nullopt,
