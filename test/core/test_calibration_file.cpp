@@ -401,3 +401,39 @@ TEST(CalibrationFile, RelationsRoundTripAsVersionTwo) {
   data.relations.push_back(r);
   EXPECT_THROW(serializeCalibration(data), ConfigError);
 }
+
+// Found by fuzz_calibration_file (seed regression-invalid-utf8-date.yaml): yaml-cpp's emitter replaces invalid
+// UTF-8 and noncharacters with U+FFFD, so a stored name or note would silently change on the next save. Such an
+// entry is refused when saved and when read, naming the field; valid multi-byte text round-trips exactly.
+TEST(CalibrationFile, TextTheEmitterWouldRewriteIsRefused) {
+  TempDir dir;
+  const std::string path = dir.path() + "/c.yaml";
+  const char* bad[] = {"\xC3", "\xC0\xAF", "\xED\xA0\x80", "\xEF\xB7\x90", "\xEF\xBF\xBE", "\xF4\x90\x80\x80", "a\xFF"};
+  for (const char* text : bad) {
+    SCOPED_TRACE(::testing::PrintToString(std::string(text)));
+    CalibrationData d = sampleData();
+    d.entries[0].provenance.note = text;
+    try {
+      saveCalibrationFile(path, d);
+      ADD_FAILURE() << "saved";
+    } catch (const ConfigError& e) {
+      EXPECT_NE(std::string(e.what()).find("provenance note is not valid UTF-8"), std::string::npos) << e.what();
+    }
+    EXPECT_TRUE(dir.files().empty());
+  }
+  CalibrationData d = sampleData();
+  d.entries[0].provenance.note = "Dr. M\xC3\xBCller, \xE2\x80\x9C" "CT\xE2\x80\x9D \xF0\x9F\xA9\xBA";
+  saveCalibrationFile(path, d);
+  EXPECT_EQ(loadCalibrationFile(path).entries[0].provenance.note, d.entries[0].provenance.note);
+  // Read side: a file written by hand with a raw invalid byte in a frame name is refused naming the field.
+  std::string text = serializeCalibration(d);
+  const std::string child = d.entries[0].child;
+  text.replace(text.find(child), child.size(), child + "\xFF");
+  text = text.substr(0, text.rfind("checksum:")) + "checksum: none\n";  // as a hand edit marks itself
+  try {
+    parseCalibration(text, "hand-edited");
+    ADD_FAILURE() << "parsed";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("child is not valid UTF-8"), std::string::npos) << e.what();
+  }
+}
