@@ -1,8 +1,7 @@
-// Calibration file: format, validation, atomic save with one backup (see calibration_file.h).
+// Calibration file: format, validation, atomic save with five backups (see calibration_file.h; the durable
+// write steps are in durable_file.cpp).
 #include "surgnav/core/calibration_file.h"
 
-#include <fcntl.h>
-#include <sys/stat.h>
 #include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
@@ -12,7 +11,6 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
-#include <fstream>
 #include <limits>
 #include <mutex>
 #include <sstream>
@@ -21,8 +19,11 @@
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/core/yaml_reader.h"
+#include "durable_file.h"
 
 namespace surgnav {
+
+using namespace durable_file;
 
 namespace {
 
@@ -108,94 +109,6 @@ void validateEntry(const StaticEdge& e, const std::string& where, const YamlRead
   const auto& p = e.provenance;
   if (p.samples < 0) in.fail(name, "provenance samples must be >= 0", at);
   if (!std::isfinite(p.residual) || p.residual < 0.0) in.fail(name, "provenance residual must be finite and >= 0 m", at);
-}
-
-std::string dirName(const std::string& path) {
-  const auto pos = path.find_last_of('/');
-  if (pos == std::string::npos) return ".";
-  if (pos == 0) return "/";
-  return path.substr(0, pos);
-}
-
-std::string baseName(const std::string& path) {
-  const auto pos = path.find_last_of('/');
-  return pos == std::string::npos ? path : path.substr(pos + 1);
-}
-
-bool fileExists(const std::string& path) {
-  struct stat st;
-  return ::stat(path.c_str(), &st) == 0;
-}
-
-std::string errnoText() { return std::strerror(errno); }
-
-/// Reads a whole file; false when it cannot be opened.
-bool readFile(const std::string& path, std::string& out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return false;
-  std::ostringstream buf;
-  buf << in.rdbuf();
-  out = buf.str();
-  return !in.bad();
-}
-
-void mkdirs(const std::string& dir, const std::string& file) {
-  if (dir.empty() || dir == "." || dir == "/" || fileExists(dir)) return;
-  mkdirs(dirName(dir), file);
-  if (::mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
-    throw ConfigError("calibration file '" + file + "': cannot create directory '" + dir + "': " + errnoText());
-  }
-}
-
-void fsyncDir(const std::string& dir, const std::string& file) {
-  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (fd < 0) throw ConfigError("calibration file '" + file + "': cannot open directory '" + dir + "': " + errnoText());
-  const int rc = ::fsync(fd);
-  const std::string err = errnoText();
-  ::close(fd);
-  if (rc != 0) throw ConfigError("calibration file '" + file + "': fsync of directory '" + dir + "' failed: " + err);
-}
-
-/// Writes `bytes` to a new temp file next to `target`, fsyncs it and returns its path.
-std::string writeTemp(const std::string& target, const std::string& bytes, const std::string& file) {
-  std::string templ = dirName(target) + "/." + baseName(target) + ".tmp.XXXXXX";
-  std::vector<char> buf(templ.begin(), templ.end());
-  buf.push_back('\0');
-  const int fd = ::mkstemp(buf.data());
-  if (fd < 0) throw ConfigError("calibration file '" + file + "': cannot create temp file '" + templ + "': " + errnoText());
-  const std::string tmp(buf.data());
-  size_t done = 0;
-  while (done < bytes.size()) {
-    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const std::string err = errnoText();
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw ConfigError("calibration file '" + file + "': write to temp file '" + tmp + "' failed: " + err);
-    }
-    done += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0) {
-    const std::string err = errnoText();
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw ConfigError("calibration file '" + file + "': fsync of temp file '" + tmp + "' failed: " + err);
-  }
-  if (::close(fd) != 0) {
-    const std::string err = errnoText();
-    ::unlink(tmp.c_str());
-    throw ConfigError("calibration file '" + file + "': close of temp file '" + tmp + "' failed: " + err);
-  }
-  return tmp;
-}
-
-void renameOver(const std::string& from, const std::string& to, const std::string& file) {
-  if (::rename(from.c_str(), to.c_str()) != 0) {
-    const std::string err = errnoText();
-    ::unlink(from.c_str());
-    throw ConfigError("calibration file '" + file + "': rename '" + from + "' -> '" + to + "' failed: " + err);
-  }
 }
 
 }  // namespace

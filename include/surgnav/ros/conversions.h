@@ -1,4 +1,6 @@
-// The one place where ROS messages and surgnav core types are converted (doc/conventions.md sections 1-4, 6).
+// The one place where ROS messages and surgnav core types are converted (doc/conventions.md sections 1-4, 6),
+// defined in src/ros/conversions.cpp (geometry, covariances, lookups, registrations) and conversions_status.cpp
+// (listings and diagnostics).
 //
 // - Units: SI in and out. The only unit change is an explicit `scale` argument (tracker unit -> metres).
 // - Quaternions: messages store (x, y, z, w); the swap to Eigen's (w, x, y, z) goes through
