@@ -195,7 +195,6 @@ UncertainTransform UncertainTransform::fromMessage(const Mat3& R, const Vec3& t,
   if (!std::isfinite(bound_sigmas) || bound_sigmas < 0.0) {
     throw InvalidInputError("bound sigma multiplier must be finite and >= 0, got " + std::to_string(bound_sigmas));
   }
-  Vec6 b;
   if (bounds) {
     checkFinite(*bounds, "transform worst-case bounds");
     if ((bounds->array() < 0.0).any()) {
@@ -203,6 +202,12 @@ UncertainTransform UncertainTransform::fromMessage(const Mat3& R, const Vec3& t,
       s << "transform worst-case bounds must be >= 0: [" << bounds->transpose() << "]";
       throw InvalidInputError(s.str());
     }
+  } else if (!(bound_sigmas * cov_message.diagonal().cwiseMax(0.0).cwiseSqrt()).allFinite()) {
+    // Found by fuzz_conversions: a huge multiplier times a huge sigma gave an infinite worst-case bound.
+    std::ostringstream s;
+    s << "bound sigma multiplier " << bound_sigmas << " times the covariance's largest sigma "
+      << std::sqrt(cov_message.diagonal().maxCoeff()) << " overflows";
+    throw InvalidInputError(s.str());
   }
   return fromMessageUnchecked(R, t, cov_message, bounds, bound_sigmas);
 }

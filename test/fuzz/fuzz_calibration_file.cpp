@@ -94,7 +94,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     finding("parseCalibration refused what serializeCalibration wrote: %s: %s\n---- written ----\n%s----",
             typeid(e).name(), e.what(), written.c_str());
   }
-  if (back.version != parsed.version) finding("round trip changed the version %d -> %d", parsed.version, back.version);
+  // Written as the lowest version that holds the content (1 without relations, so older builds read it): a
+  // version-2 file without relations comes back as version 1 by design.
+  const int written_version = parsed.relations.empty() ? 1 : 2;
+  if (back.version != written_version)
+    finding("round trip wrote version %d for a file of version %d (expected %d)", back.version, parsed.version,
+            written_version);
   if (back.saved != parsed.saved)
     finding("round trip changed 'saved' %s into %s", escaped(parsed.saved).c_str(), escaped(back.saved).c_str());
   if (back.entries.size() != parsed.entries.size())

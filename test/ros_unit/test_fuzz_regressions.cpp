@@ -129,5 +129,28 @@ TEST(FuzzRegressions, ToUncertainTransformRefusesACovarianceThatOverflowsWhenRot
   EXPECT_TRUE(toUncertainTransform(tf, cov, "edge").messageCovariance().allFinite());
 }
 
+
+// Found by fuzz_conversions (seed regression-derived-bounds-overflow.bin): without explicit bounds the worst-case
+// bound is bound_sigmas times each sigma; a huge multiplier times a huge (finite) sigma gave an infinite bound,
+// accepted, and every worst-case figure of a chain through the edge became Inf.
+TEST(FuzzRegressions, DerivedWorstCaseBoundsThatOverflowAreRefused) {
+  geometry_msgs::Transform tf;
+  tf.rotation.w = 1.0;
+  const boost::array<double, 36> cov = diagonalCovariance(1e200, 1e-4);  // sigma 1e100 m
+  try {
+    toUncertainTransform(tf, cov, "edge", std::nullopt, 1e250);
+    FAIL() << "an infinite derived bound was accepted";
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("bound sigma multiplier"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("overflows"), std::string::npos) << e.what();
+  }
+  // The default multiplier on the same covariance, and explicit bounds with any multiplier, are accepted and finite.
+  for (const UncertainTransform& T : {toUncertainTransform(tf, cov, "edge"),
+                                      toUncertainTransform(tf, cov, "edge", Vec6::Constant(1e-3), 1e250)}) {
+    ASSERT_EQ(T.errorSources().size(), 1u);
+    EXPECT_TRUE(T.errorSources()[0].bound.allFinite());
+  }
+}
+
 }  // namespace
 }  // namespace surgnav
