@@ -1,7 +1,10 @@
 # surgnav: the README's commands.
 #   make test   install what is missing, build (warnings are errors when CI=true), run every gtest and rostest
 #   make demo   the same set-up, then the main job (make demo igtl=true: also serve 3D Slicer, doc/slicer.md;
-#               make demo SCENARIO=robot: the robot-held ultrasound probe, doc/robot.md)
+#               make demo SCENARIO=robot: the robot-held ultrasound probe, doc/robot.md;
+#               make demo SCENARIO=bump: a knocked patient reference caught by the consistency check,
+#               doc/consistency.md)
+#   make false-alarms   MINUTES (default 10) of navigation without a bump: the consistency check's false alarms
 #   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
@@ -13,7 +16,7 @@ JOBS ?= 2
 # CI-style `make test` does not change a compile flag and rebuild everything (the configure step is idempotent).
 WERROR_FLAG := $(if $(filter true,$(CI)),-DSURGNAV_WERROR=ON,)
 
-.PHONY: test demo bench real-data deps configure build clean
+.PHONY: test demo false-alarms bench real-data deps configure build clean
 
 deps:
 	@bash scripts/install_deps.sh
@@ -36,6 +39,11 @@ igtl ?= false
 SCENARIO ?= default
 demo: build
 	@IGTL=$(igtl) SCENARIO=$(SCENARIO) bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
+
+# The consistency check's false-alarm rate (doc/consistency.md): long, not part of CI.
+MINUTES ?= 10
+false-alarms: build
+	@SCENARIO=false_alarms MINUTES=$(MINUTES) bash scripts/run_demo.sh $(BUILD_DIR) $(DEVEL_DIR)
 
 # The documented real-data run: PLUS landmark registration from a playback of the recording.
 real-data: build

@@ -28,8 +28,11 @@ SIM = "/surgnav_sim_tracker"
 
 
 class Session:
-    def __init__(self, args):
+    """The simulator's phase, the true tip in CT, and the navigation samples of one watch."""
+
+    def __init__(self, args, watch="pointer_tip_in_ct"):
         self.args = args
+        self.watch = watch
         self.lock = threading.Lock()
         self.phase = ""
         self.phase_event = threading.Condition(self.lock)
@@ -66,7 +69,7 @@ class Session:
                 self.diagnostics[s.name[9:]] = {kv.key: kv.value for kv in s.values}
 
     def on_bound(self, msg):
-        if msg.name != "pointer_tip_in_ct" or not self.navigating:
+        if msg.name != self.watch or not self.navigating:
             return
         with self.lock:
             if self.valid_prev is True and not msg.valid:
@@ -88,9 +91,13 @@ class Session:
         if t - self.last_print >= 0.5:
             self.last_print = t
             print("  t=%5.1f s  tip in ct (%7.2f %7.2f %7.2f) mm   95%% bound %5.2f mm   predicted rms %5.2f mm   "
-                  "true error %5.2f mm %s" % (t - self.t0, 1e3 * msg.point.x, 1e3 * msg.point.y, 1e3 * msg.point.z,
-                                              1e3 * msg.bound, 1e3 * msg.rms, 1e3 * err,
-                                              "" if err <= msg.bound else "(outside)"), flush=True)
+                  "true error %5.2f mm %s%s" % (t - self.t0, 1e3 * msg.point.x, 1e3 * msg.point.y, 1e3 * msg.point.z,
+                                                1e3 * msg.bound, 1e3 * msg.rms, 1e3 * err,
+                                                "" if err <= msg.bound else "(outside)", self.line_suffix()), flush=True)
+
+    def line_suffix(self):
+        """More state for the navigation lines (none here)."""
+        return ""
 
     # ---- sequencing
     def wait_phase(self, predicate, timeout):
@@ -109,26 +116,18 @@ def fail(msg):
     sys.exit(1)
 
 
-def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--out", default="build/demo")
-    parser.add_argument("--navigate", type=float, default=40.0, help="s of navigation to record")
-    args = parser.parse_args(rospy.myargv()[1:])
-    os.makedirs(args.out, exist_ok=True)
-    rospy.init_node("surgnav_demo", disable_signals=True)
-    s = Session(args)
+def subscribe(s):
+    """The subscriptions of a session: phase, true tip, ErrorBound, diagnostics."""
     rospy.Subscriber(SIM + "/phase", String, s.on_phase)
     rospy.Subscriber(SIM + "/ground_truth/pointer_tip_in_ct", PointStamped, s.on_truth, queue_size=1000)
     rospy.Subscriber(NODE + "/error_bounds", ErrorBound, s.on_bound, queue_size=1000)
     rospy.Subscriber("/diagnostics", DiagnosticArray, s.on_diagnostics)
-    for name in ("calibrate_pivot", "collect_point", "register_points"):
-        rospy.wait_for_service(NODE + "/" + name, timeout=30)
-    pivot = rospy.ServiceProxy(NODE + "/calibrate_pivot", CalibratePivot)
-    collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
-    register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
-    fiducials_ct = rospy.wait_for_message(SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
 
-    # 1. Pivot calibration from the live stream.
+
+def calibrate_pivot(s):
+    """Step 1: the live pivot calibration of the pointer (stored). Returns the CalibratePivot response."""
+    rospy.wait_for_service(NODE + "/calibrate_pivot", timeout=30)
+    pivot = rospy.ServiceProxy(NODE + "/calibrate_pivot", CalibratePivot)
     print("== 1. pivot calibration: waiting for the pointer to pivot in the divot", flush=True)
     s.wait_phase(lambda p: p == "pivot", 60)
     r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.START)
@@ -139,12 +138,19 @@ def main():
               reject_outliers=True, store=True)
     if not r.success:
         fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
-    pivot_result = r
     print("   " + r.message, flush=True)
+    return r
 
-    # 2. Fiducials collected with the pointer, then registration of CT to the patient reference.
+
+def register_ct(s, fiducials_ct):
+    """Step 2: each CT fiducial collected with the pointer, then CT registered to the patient reference (stored).
+    Returns (the collected points, the RegisterPoints response)."""
+    for name in ("collect_point", "register_points"):
+        rospy.wait_for_service(NODE + "/" + name, timeout=30)
+    collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
+    register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
     print("== 2. registration: collecting %d fiducials with the pointer" % len(fiducials_ct.poses), flush=True)
-    collected, fre_result = [], None
+    collected = []
     for k in range(len(fiducials_ct.poses)):
         s.wait_phase(lambda p, k=k: p == "fiducial %d" % k, 30)
         r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=1.5, max_motion=2e-3, timeout=2.8)
@@ -159,9 +165,23 @@ def main():
                  fle_rms=0.0, targets=[centroid], store=True)
     if not r.success:
         fail("register_points: " + r.message)
-    fre_result = r
     print("   " + r.message, flush=True)
     print("   predicted TRE at the fiducial centroid: %.2f mm RMS" % (1e3 * r.tre_rms[0]), flush=True)
+    return collected, r
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", default="build/demo")
+    parser.add_argument("--navigate", type=float, default=40.0, help="s of navigation to record")
+    args = parser.parse_args(rospy.myargv()[1:])
+    os.makedirs(args.out, exist_ok=True)
+    rospy.init_node("surgnav_demo", disable_signals=True)
+    s = Session(args)
+    subscribe(s)
+    fiducials_ct = rospy.wait_for_message(SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
+    pivot_result = calibrate_pivot(s)
+    collected, fre_result = register_ct(s, fiducials_ct)
 
     # 3. Navigation.
     print("== 3. navigation: pointer tip in CT (%.0f s)" % args.navigate, flush=True)
@@ -207,7 +227,9 @@ def main():
     return 0
 
 
-def write_plot(samples, path):
+def write_plot(samples, path, title="surgnav demo: pointer tip in CT", events=(), shaded=()):
+    """The tip-error plot: true error, 95 % bound and predicted RMS over navigation time (s, mm). events: (t, label,
+    colour) vertical lines; shaded: (t0, t1, label) spans."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -228,7 +250,11 @@ def write_plot(samples, path):
     ax.plot(t, [1e3 * x[3] for x in rows], lw=1.0, ls="--", label="predicted RMS error")
     ax.set_xlabel("navigation time (s)")
     ax.set_ylabel("mm")
-    ax.set_title("surgnav demo: pointer tip in CT")
+    for i, (t0, t1, label) in enumerate(shaded):
+        ax.axvspan(t0, t1, color="tab:red", alpha=0.12, lw=0, label=label if i == 0 else None)
+    for t_event, label, colour in events:
+        ax.axvline(t_event, color=colour, lw=1.2, ls=":", label=label)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right")
     fig.tight_layout()

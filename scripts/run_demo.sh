@@ -4,16 +4,27 @@
 # stopped on exit; the exit status is the session's.
 # SCENARIO=robot (make demo SCENARIO=robot): the node on config/robot_us_scene.yaml beside the simulated arm and
 # scripts/demo_robot_session.py instead (doc/robot.md).
+# SCENARIO=bump (make demo SCENARIO=bump): the consistency scene with a knocked patient reference
+# (config/consistency_scene.yaml, config/bump_demo_sim.yaml, scripts/demo_bump_session.py; doc/consistency.md).
+# SCENARIO=false_alarms (make false-alarms MINUTES=10): the consistency scene without a bump, the check armed for
+# MINUTES of navigation, scripts/consistency_false_alarms.py counts the alarms (not part of CI).
 set -uo pipefail
 build_dir=$(realpath -m "${1:-build}")
 devel_dir=$(realpath -m "${2:-$build_dir/devel}")
 out="$build_dir/demo"
 scenario="${SCENARIO:-default}"
+session_args=()
 case "$scenario" in
   default) session=demo_session.py; scene_arg=(); what="the session takes about two minutes" ;;
   robot) session=demo_robot_session.py; what="about 40 s of robot sweep"
          scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/robot_us_scene.yaml")") ;;
-  *) echo "surgnav demo: unknown SCENARIO '$scenario' (default or robot)"; exit 2 ;;
+  bump) session=demo_bump_session.py; what="the session takes about two minutes"
+        scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/consistency_scene.yaml")"
+                   sim_params:="$(realpath "$(dirname "$0")/../config/bump_demo_sim.yaml")") ;;
+  false_alarms) session=consistency_false_alarms.py; what="about ${MINUTES:-10} minutes"
+                session_args=(--minutes "${MINUTES:-10}")
+                scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/consistency_scene.yaml")") ;;
+  *) echo "surgnav demo: unknown SCENARIO '$scenario' (default, robot, bump or false_alarms)"; exit 2 ;;
 esac
 mkdir -p "$out"
 set +u; source "$devel_dir/setup.bash"; set -u
@@ -31,7 +42,7 @@ roslaunch surgnav demo.launch calibration_file:="$calibration" igtl:="${IGTL:-fa
   > "$out/launch.log" 2>&1 & pids+=($!)
 echo "surgnav demo ($scenario): node + simulated tracker started (logs in $out); $what"
 [ "${IGTL:-false}" = true ] && echo "surgnav demo: OpenIGTLink bridge on port 18944: connect 3D Slicer (OpenIGTLinkIF, client, localhost:18944)"
-/usr/bin/python3 "$(dirname "$0")/$session" --out "$out"
+/usr/bin/python3 "$(dirname "$0")/$session" --out "$out" "${session_args[@]}"
 status=$?
 [ $status -eq 0 ] || { echo "--- launch log (tail)"; tail -30 "$out/launch.log"; }
 exit $status

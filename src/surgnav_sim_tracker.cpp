@@ -2,8 +2,8 @@
 // robot scene (ROS node).
 //
 // Publishes, at ~rate Hz, every tracked body of the scene that the scripted scenario knows (patient_ref, pointer,
-// us_probe; include/surgnav/sim/sim_scenario.h has the timeline) on the body's topic from the scene, in the
-// body's message type (PoseStamped / TransformStamped / PoseWithCovarianceStamped), header.frame_id = the body's
+// us_probe, patient_ref2; include/surgnav/sim/sim_scenario.h has the timeline) on the body's topic from the scene,
+// in the body's message type (PoseStamped / TransformStamped / PoseWithCovarianceStamped), header.frame_id = the body's
 // frame_id (the tracker frame), translation divided by the body's unit_scale, stamp = ros::Time::now() at the
 // sample (so it follows /clock under use_sim_time). An occluded body is simply not published.
 // Pacing is by wall time (absolute deadlines, no drift); the scenario time of sample k is k / rate (then modulo
@@ -20,21 +20,37 @@
 //   start_delay (s of wall time before the first sample; default 0),
 //   noise (bool, default true), occlusions (bool, default true),
 //   hold_breath_during_pivot (bool, default true), breathing_amplitude (m, default 0.0015),
-//   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration),
+//   trace_duration (s, default 53.5; the scenario then lasts 46.5 s + trace_duration, plus 2 x (1.5 s +
+//       landmark_rest_duration) with landmark rests),
 //   lost_report ("none": an occluded body publishes nothing (default); "nan": a NaN pose, as polaris-style drivers
 //       do; "stamp_zero": the last pose with header.stamp 0, as the cisst/CRTK bridges do),
-//   robot (bool, default true): simulate the arm when the scene has the kinematic chain 'arm' (below).
+//   robot (bool, default true): simulate the arm when the scene has the kinematic chain 'arm' (below),
+//   landmark_rest_duration (s, default 0 = none): the pointer rests this long on the landmark before and after the
+//       trace (phases "landmark 0", "landmark 1"), landmark ([x, y, z], m, patient_ref before any bump; default
+//       the scenario's, inside the fiducials),
+//   bump/time (s since the start, not looped; default -1 = no bump), bump/duration (s, default 0.05),
+//   bump/translation (m, default 0), bump/direction ([x, y, z], patient_ref, default [0, 1, 0]), bump/rotation
+//       (rad, default 0), bump/axis ([x, y, z], patient_ref, default [1, 0, 0]): the scripted bump of patient_ref
+//       relative to the patient (sim_scenario.h); the reference stays displaced afterwards.
 // Bodies of message_type PoseArray share one array per topic (each at its index; NaN where a body is occluded).
 // Topics (private namespace ~ = /<node name>/):
 //   ~ground_truth/<frame> (PoseStamped, per sample, also while occluded): true pose of patient_ref, pointer,
-//       us_probe in the tracker frame, same stamp as the measurement;
+//       us_probe, patient_ref2 in the tracker frame, same stamp as the measurement;
 //   ~ground_truth/pointer_tip_in_ct (PointStamped, frame ct, per sample): true tip in CT;
-//   ~ground_truth/ct (PoseStamped, latched, frame patient_ref): the true registration T_patient_ref_ct;
+//   ~ground_truth/ct (PoseStamped, latched, frame patient_ref): the true registration T_patient_ref_ct (a bump
+//       changes it: republished below);
 //   ~ground_truth/pointer_tip (PoseStamped, latched, frame pointer): the true tip offset (0, 0, -0.16);
 //   ~ground_truth/fiducials_ct, ~ground_truth/fiducials_ref (PoseArray, latched, frames ct / patient_ref):
 //       the fiducials in order (index k = "fiducial k"), positions only (orientation identity);
 //   ~phase (std_msgs/String, latched, on change): "waiting" (start_delay), "start", "pivot", "transfer",
-//       "fiducial <k>" (k 0-based), "trace", then "done" when a finite duration ends.
+//       "fiducial <k>" (k 0-based), "landmark <k>", "trace", then "done" when a finite duration ends;
+//   ~ground_truth/landmark_ct (PointStamped, latched, frame ct): the landmark of the verification rests;
+//   ~ground_truth/patient_ref2_in_patient_ref (PoseStamped, frame patient_ref, per sample; when the scene has
+//       patient_ref2): the true relation the consistency check tests;
+//   ~ground_truth/bump (PoseStamped, latched, frame patient_ref; with a bump): published once, stamped with the
+//       first sample at or after bump/time: the whole displacement B = T_patient_ref_before_bumped (the bumped
+//       reference in its place before the bump); ~ground_truth/ct is then republished (B^-1 T_patient_ref_ct)
+//       when the displacement is complete.
 // Robot (config/robot_us_scene.yaml; include/surgnav/sim/sim_robot.h has the trajectory and the error model): when the
 // scene has a kinematic chain named 'arm' with surgnav_arm6's six joints, the arm sweeps the probe over the patient
 // (the trajectory's time is the scenario time since the start, not looped) and publishes, per sample and with the
@@ -52,7 +68,10 @@
 // "joint dx dy dz drx dry drz").
 // Parameters it sets (for scripts): ~total_duration, ~phase_names, ~phase_starts, ~phase_ends (scenario time,
 // s), ~fiducials_ct and ~fiducials_ref (flat [x0, y0, z0, x1, ...], m), ~T_patient_ref_ct
-// ([x, y, z, qx, qy, qz, qw]), ~occlusion_schedule (strings "frame start end", scenario time, s).
+// ([x, y, z, qx, qy, qz, qw]), ~occlusion_schedule (strings "frame start end", scenario time, s), ~landmark_ct
+// ([x, y, z], m), and with a bump ~bump/displacement ([x, y, z, qx, qy, qz, qw], B) and ~bump/relation_change
+// ([dx, dy, dz, drx, dry, drz]: the change of T_patient_ref_patient_ref2 in the check's convention, consistency.h,
+// m and rad).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -232,6 +251,115 @@ T param(ros::NodeHandle& nh, const std::string& name, const T& def) {
   return v;
 }
 
+/// A 3-vector parameter ([x, y, z]); InvalidInputError naming it when it has another length.
+Vec3 param3(ros::NodeHandle& nh, const std::string& name, const Vec3& def) {
+  std::vector<double> v;
+  if (!nh.getParam(name, v)) return def;
+  if (v.size() != 3) {
+    throw InvalidInputError("~" + name + " must be [x, y, z], got " + std::to_string(v.size()) + " values");
+  }
+  return Vec3(v[0], v[1], v[2]);
+}
+
+std::vector<double> poseVector(const RigidPose& T) {
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(T.R));
+  return {T.t.x(), T.t.y(), T.t.z(), q(0), q(1), q(2), q(3)};
+}
+
+/// The scenario's settings from the private parameters (the header comment lists them).
+SimScenarioConfig scenarioConfig(ros::NodeHandle& pnh, unsigned seed) {
+  SimScenarioConfig c;
+  c.seed = seed;
+  c.hold_breath_during_pivot = param<bool>(pnh, "hold_breath_during_pivot", c.hold_breath_during_pivot);
+  c.breathing_amplitude = param<double>(pnh, "breathing_amplitude", c.breathing_amplitude);
+  c.trace_duration = param<double>(pnh, "trace_duration", c.trace_duration);
+  if (!param<bool>(pnh, "occlusions", true)) c.occlusion_count = {{0, 0, 0, 0}};
+  c.landmark_rest_duration = param<double>(pnh, "landmark_rest_duration", c.landmark_rest_duration);
+  c.landmark_ref = param3(pnh, "landmark", c.landmark_ref);
+  c.bump_time = param<double>(pnh, "bump/time", c.bump_time);
+  c.bump_duration = param<double>(pnh, "bump/duration", c.bump_duration);
+  c.bump_translation = param<double>(pnh, "bump/translation", c.bump_translation);
+  c.bump_direction = param3(pnh, "bump/direction", c.bump_direction);
+  c.bump_rotation = param<double>(pnh, "bump/rotation", c.bump_rotation);
+  c.bump_axis = param3(pnh, "bump/axis", c.bump_axis);
+  return c;
+}
+
+/// The ground truth of the consistency scenario: the landmark, the relation patient_ref -> patient_ref2 and the bump.
+class ConsistencyTruthOutput {
+ public:
+  ConsistencyTruthOutput(ros::NodeHandle& pnh, const SimScenario& scenario, bool with_ref2)
+      : scenario_(scenario), with_ref2_(with_ref2) {
+    landmark_pub_ = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/landmark_ct", 1, true);
+    const Vec3 l = scenario.landmarkCt();
+    pnh.setParam("landmark_ct", std::vector<double>{l.x(), l.y(), l.z()});
+    if (with_ref2_) {
+      relation_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/patient_ref2_in_patient_ref", 100);
+      relation_msg_.header.frame_id = "patient_ref";
+    }
+    const SimScenarioConfig& c = scenario.config();
+    if (c.bumpEnabled()) {
+      bump_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/bump", 1, true);
+      const Vec6 z = scenario.bumpRelationChange();
+      pnh.setParam("bump/displacement", poseVector(scenario.bumpDisplacement(c.bump_time + c.bump_duration)));
+      pnh.setParam("bump/relation_change", std::vector<double>(z.data(), z.data() + 6));
+      ROS_INFO("surgnav_sim_tracker: bump of patient_ref at %.3f s: %.3f mm, %.3f deg over %.3f s (the relation to "
+               "patient_ref2 changes by %.3f mm, %.3f deg)", c.bump_time, c.bump_translation * 1e3,
+               c.bump_rotation * 180.0 / M_PI, c.bump_duration, z.head<3>().norm() * 1e3,
+               z.tail<3>().norm() * 180.0 / M_PI);
+    }
+  }
+
+  /// The latched landmark, once the clock runs.
+  void publishStatic(const ros::Time& now) {
+    geometry_msgs::PointStamped m;
+    m.header.stamp = now;
+    m.header.frame_id = "ct";
+    const Vec3 l = scenario_.landmarkCt();
+    m.point.x = l.x();
+    m.point.y = l.y();
+    m.point.z = l.z();
+    landmark_pub_.publish(m);
+  }
+
+  /// One sample at `elapsed` s since the start; ct_pub: the latched true registration, republished after the bump.
+  void publish(const ros::Time& stamp, double elapsed, const SimTruth& truth, ros::Publisher& ct_pub) {
+    if (with_ref2_) {
+      relation_msg_.header.stamp = stamp;
+      relation_msg_.pose = ros_conv::toPoseMsg(truth.T_patient_ref_ref2.R, truth.T_patient_ref_ref2.t);
+      relation_pub_.publish(relation_msg_);
+    }
+    const SimScenarioConfig& c = scenario_.config();
+    if (!c.bumpEnabled()) return;
+    const RigidPose B = scenario_.bumpDisplacement(c.bump_time + c.bump_duration);
+    if (!bump_announced_ && elapsed >= c.bump_time) {
+      bump_announced_ = true;
+      geometry_msgs::PoseStamped m;
+      m.header.stamp = stamp;
+      m.header.frame_id = "patient_ref";
+      m.pose = ros_conv::toPoseMsg(B.R, B.t);
+      bump_pub_.publish(m);
+      ROS_WARN("surgnav_sim_tracker: t = %.3f s: patient_ref bumped", elapsed);
+    }
+    if (!registration_moved_ && elapsed >= c.bump_time + c.bump_duration) {
+      registration_moved_ = true;
+      const RigidPose T = B.inverse() * scenario_.T_patient_ref_ct();
+      geometry_msgs::PoseStamped m;
+      m.header.stamp = stamp;
+      m.header.frame_id = "patient_ref";
+      m.pose = ros_conv::toPoseMsg(T.R, T.t);
+      ct_pub.publish(m);
+    }
+  }
+
+ private:
+  const SimScenario& scenario_;
+  bool with_ref2_ = false;
+  bool bump_announced_ = false, registration_moved_ = false;
+  ros::Publisher landmark_pub_, relation_pub_, bump_pub_;
+  geometry_msgs::PoseStamped relation_msg_;
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -245,7 +373,6 @@ int main(int argc, char** argv) {
     const double duration = param<double>(pnh, "duration", 0.0);
     const double start_delay = param<double>(pnh, "start_delay", 0.0);
     const bool noise = param<bool>(pnh, "noise", true);
-    const bool occlusions = param<bool>(pnh, "occlusions", true);
     if (!(rate > 0.0 && rate <= 1000.0)) throw InvalidInputError("~rate must be in (0, 1000] Hz");
     if (!(duration >= 0.0) || !std::isfinite(duration)) throw InvalidInputError("~duration must be >= 0 s");
     if (!(start_delay >= 0.0) || !std::isfinite(start_delay)) throw InvalidInputError("~start_delay must be >= 0 s");
@@ -253,14 +380,7 @@ int main(int argc, char** argv) {
       throw InvalidInputError("~scene is not set (launch/sim.launch passes $(find surgnav)/config/default_scene.yaml)");
     }
 
-    SimScenarioConfig sc_config;
-    sc_config.seed = static_cast<unsigned>(seed);
-    sc_config.hold_breath_during_pivot =
-        param<bool>(pnh, "hold_breath_during_pivot", sc_config.hold_breath_during_pivot);
-    sc_config.breathing_amplitude = param<double>(pnh, "breathing_amplitude", sc_config.breathing_amplitude);
-    sc_config.trace_duration = param<double>(pnh, "trace_duration", sc_config.trace_duration);
-    if (!occlusions) sc_config.occlusion_count = {{0, 0, 0}};
-    const SimScenario scenario(sc_config);
+    const SimScenario scenario(scenarioConfig(pnh, static_cast<unsigned>(seed)));
 
     const std::string lost_report = param<std::string>(pnh, "lost_report", "none");
     if (lost_report != "none" && lost_report != "nan" && lost_report != "stamp_zero") {
@@ -343,6 +463,10 @@ int main(int argc, char** argv) {
     if (bodies.empty() && !robot) {
       throw InvalidInputError("scene '" + scene_path + "' has no body or robot the scenario scripts");
     }
+    const bool with_ref2 = std::any_of(bodies.begin(), bodies.end(), [](const std::unique_ptr<BodyOutput>& b) {
+      return b->body == SimBody::PatientRef2;
+    });
+    ConsistencyTruthOutput consistency_truth(pnh, scenario, with_ref2);
 
     // ----- ground truth that does not change: latched -----
     ros::Publisher phase_pub = pnh.advertise<std_msgs::String>("phase", 1, true);
@@ -378,9 +502,7 @@ int main(int argc, char** argv) {
       }
       pnh.setParam("fiducials_ct", fct);
       pnh.setParam("fiducials_ref", fref);
-      const RigidPose& T = scenario.T_patient_ref_ct();
-      const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(T.R));
-      pnh.setParam("T_patient_ref_ct", std::vector<double>{T.t.x(), T.t.y(), T.t.z(), q(0), q(1), q(2), q(3)});
+      pnh.setParam("T_patient_ref_ct", poseVector(scenario.T_patient_ref_ct()));
       std::vector<std::string> occ;
       for (const SimOcclusion& o : scenario.occlusions()) {
         char buf[128];
@@ -422,6 +544,7 @@ int main(int argc, char** argv) {
       }
       fid_ct_pub.publish(fct);
       fid_ref_pub.publish(fref);
+      consistency_truth.publishStatic(now);
     }
 
     std::seed_seq seq{static_cast<unsigned>(seed), 0x5eedu};
@@ -456,7 +579,7 @@ int main(int argc, char** argv) {
       }
       const long loop = static_cast<long>(std::floor(elapsed / total));
       const double ts = elapsed - static_cast<double>(loop) * total;
-      scenario.truth(ts, truth);
+      scenario.truth(ts, elapsed, truth);
       if (truth.phase != last_phase || loop != last_loop) {
         phase_msg.data = scenario.phases()[truth.phase].name;
         phase_pub.publish(phase_msg);
@@ -545,6 +668,7 @@ int main(int argc, char** argv) {
       tip_ct_msg.point.y = truth.tip_ct.y();
       tip_ct_msg.point.z = truth.tip_ct.z();
       tip_ct_pub.publish(tip_ct_msg);
+      consistency_truth.publish(stamp, elapsed, truth, ct_pub);
       if (robot) robot->publish(stamp, elapsed, truth.pose(SimBody::PatientRef));
     }
 

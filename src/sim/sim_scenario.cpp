@@ -56,6 +56,8 @@ const char* frameName(SimBody body) {
       return "pointer";
     case SimBody::UsProbe:
       return "us_probe";
+    case SimBody::PatientRef2:
+      return "patient_ref2";
   }
   return "?";
 }
@@ -75,6 +77,15 @@ std::vector<Vec3> SimScenarioConfig::defaultFiducialsRef() {
   // along -x of the reference); x varies by 6 cm, so the set is far from coplanar.
   return {Vec3(-0.040, 0.050, -0.080), Vec3(-0.020, -0.050, -0.090), Vec3(-0.070, 0.040, -0.170),
           Vec3(-0.030, -0.045, -0.170), Vec3(-0.010, 0.000, -0.125), Vec3(-0.060, 0.010, -0.065)};
+}
+
+RigidPose SimScenarioConfig::defaultPatientRef2Pose() {
+  // The first reference's marker plane is its y-z plane (normal +x towards the camera); the second sits beside it
+  // on the patient, turned by 0.2 rad about that normal so the two are not parallel copies.
+  RigidPose T;
+  T.R = expSO3(0.2 * Vec3::UnitX());
+  T.t = Vec3(-0.005, -0.09, 0.01);
+  return T;
 }
 
 void SimScenarioConfig::validate() const {
@@ -107,6 +118,26 @@ void SimScenarioConfig::validate() const {
     }
   }
   if (!divot_ref.allFinite()) throw InvalidInputError("sim scenario: divot_ref is not finite");
+  if (!T_patient_ref2.t.allFinite() || !T_patient_ref2.R.allFinite() ||
+      (T_patient_ref2.R.transpose() * T_patient_ref2.R - Mat3::Identity()).norm() > 1e-9 ||
+      T_patient_ref2.R.determinant() < 0.0) {
+    throw InvalidInputError("sim scenario: T_patient_ref2 must be finite with a rotation matrix");
+  }
+  requireNonNegative(landmark_rest_duration, "landmark_rest_duration");
+  if (!landmark_ref.allFinite()) throw InvalidInputError("sim scenario: landmark_ref is not finite");
+  if (std::isnan(bump_time) || std::isinf(bump_time)) {
+    throw InvalidInputError("sim scenario: bump_time must be finite (< 0 = no bump)");
+  }
+  requireNonNegative(bump_duration, "bump_duration");
+  requireNonNegative(bump_translation, "bump_translation");
+  requireNonNegative(bump_rotation, "bump_rotation");
+  if (bump_rotation >= M_PI) throw InvalidInputError("sim scenario: bump_rotation must be < pi rad");
+  if (bump_translation > 0.0 && !(bump_direction.allFinite() && bump_direction.norm() > 0.0)) {
+    throw InvalidInputError("sim scenario: bump_direction must be finite and non-zero");
+  }
+  if (bump_rotation > 0.0 && !(bump_axis.allFinite() && bump_axis.norm() > 0.0)) {
+    throw InvalidInputError("sim scenario: bump_axis must be finite and non-zero");
+  }
   for (int b = 0; b < kSimBodyCount; ++b) {
     if (occlusion_count[b] < 0) throw InvalidInputError("sim scenario: negative occlusion_count");
     if (occlusion_count[b] > 0) {
@@ -117,30 +148,9 @@ void SimScenarioConfig::validate() const {
 
 SimScenario::SimScenario(const SimScenarioConfig& config) : config_(config) {
   config_.validate();
+  if (config_.bump_translation > 0.0) config_.bump_direction.normalize();
+  if (config_.bump_rotation > 0.0) config_.bump_axis.normalize();
   const SimScenarioConfig& c = config_;
-
-  // ----- timeline -----
-  double t = 0.0;
-  auto add = [&](SimPhaseKind kind, int fid, double duration, const std::string& name) {
-    if (duration <= 0.0) return;
-    SimPhase p;
-    p.kind = kind;
-    p.fiducial = fid;
-    p.start = t;
-    p.end = t + duration;
-    p.name = name;
-    phases_.push_back(p);
-    t = p.end;
-  };
-  add(SimPhaseKind::Start, -1, c.start_duration, "start");
-  add(SimPhaseKind::Pivot, -1, c.pivot_duration, "pivot");
-  for (std::size_t k = 0; k < c.fiducials_ref.size(); ++k) {
-    add(SimPhaseKind::Transfer, static_cast<int>(k), c.transfer_duration, "transfer");
-    add(SimPhaseKind::Fiducial, static_cast<int>(k), c.rest_duration, "fiducial " + std::to_string(k));
-  }
-  add(SimPhaseKind::Transfer, -1, c.transfer_duration, "transfer");
-  add(SimPhaseKind::Trace, -1, c.trace_duration, "trace");
-  total_ = t;
 
   // ----- geometry -----
   // Patient reference: its x axis (the marker plane's normal) towards the camera (tracker +z), its z axis up
@@ -166,6 +176,8 @@ SimScenario::SimScenario(const SimScenarioConfig& config) : config_(config) {
   const RigidPose T_ct_ref = T_ref_ct_.inverse();
   fiducials_ct_.reserve(c.fiducials_ref.size());
   for (const Vec3& f : c.fiducials_ref) fiducials_ct_.push_back(T_ct_ref * f);
+
+  buildTimeline();
 
   // ----- occlusions (deterministic from the seed) -----
   std::mt19937 rng(c.seed);
@@ -210,6 +222,55 @@ SimScenario::SimScenario(const SimScenarioConfig& config) : config_(config) {
             [](const SimOcclusion& l, const SimOcclusion& r) { return l.start < r.start; });
 }
 
+void SimScenario::buildTimeline() {
+  const SimScenarioConfig& c = config_;
+  double t = 0.0;
+  auto add = [&](SimPhaseKind kind, int index, double duration, const std::string& name) -> SimPhase* {
+    if (duration <= 0.0) return nullptr;
+    SimPhase p;
+    p.kind = kind;
+    p.fiducial = index;
+    p.start = t;
+    p.end = t + duration;
+    p.name = name;
+    phases_.push_back(p);
+    t = p.end;
+    return &phases_.back();
+  };
+  // Each transfer starts where the tip was left and ends where the next phase needs it.
+  Vec3 tip = c.divot_ref;
+  double wobble = 0.0;
+  auto transfer = [&](int fiducial, const Vec3& to) {
+    if (SimPhase* p = add(SimPhaseKind::Transfer, fiducial, c.transfer_duration, "transfer")) {
+      p->from = tip;
+      p->to = to;
+      p->from_wobble = wobble;
+    }
+    tip = to;
+    wobble = 0.0;
+  };
+  const bool rests = c.landmark_rest_duration > 0.0;
+  add(SimPhaseKind::Start, -1, c.start_duration, "start");
+  add(SimPhaseKind::Pivot, -1, c.pivot_duration, "pivot");
+  for (std::size_t k = 0; k < c.fiducials_ref.size(); ++k) {
+    transfer(static_cast<int>(k), c.fiducials_ref[k]);
+    add(SimPhaseKind::Fiducial, static_cast<int>(k), c.rest_duration, "fiducial " + std::to_string(k));
+  }
+  if (rests) {
+    transfer(-1, c.landmark_ref);
+    add(SimPhaseKind::Landmark, 0, c.landmark_rest_duration, "landmark 0");
+  }
+  transfer(-1, tracePoint(0.0));
+  add(SimPhaseKind::Trace, -1, c.trace_duration, "trace");
+  if (rests) {
+    tip = tracePoint(c.trace_duration);
+    wobble = traceWobble(c.trace_duration);
+    transfer(-1, c.landmark_ref);
+    add(SimPhaseKind::Landmark, 1, c.landmark_rest_duration, "landmark 1");
+  }
+  total_ = t;
+}
+
 int SimScenario::phaseIndexAt(double t) const {
   const int n = static_cast<int>(phases_.size());
   for (int i = 0; i < n; ++i) {
@@ -220,7 +281,8 @@ int SimScenario::phaseIndexAt(double t) const {
 
 const SimPhase& SimScenario::findPhase(SimPhaseKind kind, int fiducial) const {
   for (const SimPhase& p : phases_) {
-    if (p.kind == kind && (kind != SimPhaseKind::Fiducial || p.fiducial == fiducial)) return p;
+    const bool indexed = kind == SimPhaseKind::Fiducial || kind == SimPhaseKind::Landmark;
+    if (p.kind == kind && (!indexed || p.fiducial == fiducial)) return p;
   }
   throw InvalidInputError("sim scenario: no such phase");
 }
@@ -236,13 +298,43 @@ double SimScenario::breathingEnvelope(double t) const {
   return smooth((t - pivot.end) / r);
 }
 
-RigidPose SimScenario::patientRefPose(double t) const {
+RigidPose SimScenario::patientPose(double t) const {
   const SimScenarioConfig& c = config_;
   const double s = breathingEnvelope(t) * std::sin(kTwoPi * c.breathing_frequency * t);
   RigidPose T = T_tracker_ref0_;
   T.R = T.R * expSO3(c.breathing_rotation * s * breathing_axis_);
   T.t += c.breathing_amplitude * s * breathing_direction_;
   return T;
+}
+
+RigidPose SimScenario::patientRefPose(double t) const {
+  if (!(config_.bumpEnabled() && t >= config_.bump_time)) return patientPose(t);
+  return patientPose(t) * bumpDisplacement(t);
+}
+
+RigidPose SimScenario::bumpDisplacement(double elapsed) const {
+  const SimScenarioConfig& c = config_;
+  RigidPose B;
+  if (!(c.bumpEnabled() && elapsed >= c.bump_time)) return B;
+  const double a = c.bump_duration > 0.0 ? smooth((elapsed - c.bump_time) / c.bump_duration) : 1.0;
+  if (c.bump_rotation > 0.0) B.R = expSO3(a * c.bump_rotation * c.bump_axis);
+  if (c.bump_translation > 0.0) B.t = a * c.bump_translation * c.bump_direction;
+  return B;
+}
+
+Vec6 SimScenario::bumpRelationChange() const {
+  const RigidPose& before = config_.T_patient_ref2;
+  const RigidPose after = bumpDisplacement(config_.bump_time + config_.bump_duration).inverse() * before;
+  Vec6 z;
+  z << after.t - before.t, logSO3(after.R * before.R.transpose());
+  return z;
+}
+
+Vec3 SimScenario::landmarkCt() const { return T_ref_ct_.R.transpose() * (config_.landmark_ref - T_ref_ct_.t); }
+
+double SimScenario::traceWobble(double s) const {
+  const double sp = s < 1.0 ? 0.5 * s * s : s - 0.5;  // the time warp of tracePoint()
+  return 5.0 * M_PI / 180.0 * std::sin(kTwoPi * 0.15 * sp);
 }
 
 Vec3 SimScenario::tracePoint(double s) const {
@@ -276,22 +368,22 @@ RigidPose SimScenario::pointerPoseInRef(double t) const {
       break;
     }
     case SimPhaseKind::Transfer: {
-      const int from_idx = p.fiducial < 0 ? static_cast<int>(c.fiducials_ref.size()) - 1 : p.fiducial - 1;
-      const Vec3 from = from_idx < 0 ? c.divot_ref : c.fiducials_ref[from_idx];
-      const Vec3 to = p.fiducial < 0 ? tracePoint(0.0) : c.fiducials_ref[p.fiducial];
       const double u = (t - p.start) / (p.end - p.start);
-      tip = from + smooth(u) * (to - from) + c.transfer_lift * bump(u) * Vec3::UnitX();
+      tip = p.from + smooth(u) * (p.to - p.from) + c.transfer_lift * bump(u) * Vec3::UnitX();
+      // Leaving the trace: the wobble decays with the move, so the orientation does not jump.
+      if (p.from_wobble != 0.0) R = expSO3((1.0 - smooth(u)) * p.from_wobble * Vec3::UnitY()) * R_pointer_neutral_;
       break;
     }
     case SimPhaseKind::Fiducial:
       tip = c.fiducials_ref[p.fiducial];
       break;
+    case SimPhaseKind::Landmark:
+      tip = c.landmark_ref;
+      break;
     case SimPhaseKind::Trace: {
       const double s = t - p.start;
       tip = tracePoint(s);
-      const double sp = s < 1.0 ? 0.5 * s * s : s - 0.5;
-      const double wobble = 5.0 * M_PI / 180.0 * std::sin(kTwoPi * 0.15 * sp);
-      R = expSO3(wobble * Vec3::UnitY()) * R_pointer_neutral_;
+      R = expSO3(traceWobble(s) * Vec3::UnitY()) * R_pointer_neutral_;
       break;
     }
   }
@@ -323,19 +415,33 @@ SimTruth SimScenario::truth(double t) const {
   return out;
 }
 
-void SimScenario::truth(double t, SimTruth& out) const {
+void SimScenario::truth(double t, double elapsed, SimTruth& out) const {
   t = std::clamp(t, 0.0, total_);
   out.time = t;
   out.phase = phaseIndexAt(t);
-  const RigidPose T_tracker_ref = patientRefPose(t);
-  out.T_patient_ref_pointer = pointerPoseInRef(t);
-  out.T_tracker_body[static_cast<int>(SimBody::PatientRef)] = T_tracker_ref;
-  out.T_tracker_body[static_cast<int>(SimBody::Pointer)] = T_tracker_ref * out.T_patient_ref_pointer;
-  out.T_tracker_body[static_cast<int>(SimBody::UsProbe)] = T_tracker_ref * usProbePoseInRef(t);
+  const RigidPose T_tracker_patient = patientPose(t);
+  const RigidPose T_patient_pointer = pointerPoseInRef(t);
+  const Vec3 tip_patient = T_patient_pointer * kPointerTipOffset;
+  const bool bumped = config_.bumpEnabled() && elapsed >= config_.bump_time;
+  const RigidPose B = bumpDisplacement(elapsed);
+  out.T_tracker_body[static_cast<int>(SimBody::PatientRef)] = bumped ? T_tracker_patient * B : T_tracker_patient;
+  out.T_tracker_body[static_cast<int>(SimBody::Pointer)] = T_tracker_patient * T_patient_pointer;
+  out.T_tracker_body[static_cast<int>(SimBody::UsProbe)] = T_tracker_patient * usProbePoseInRef(t);
+  out.T_tracker_body[static_cast<int>(SimBody::PatientRef2)] = T_tracker_patient * config_.T_patient_ref2;
   for (int b = 0; b < kSimBodyCount; ++b) out.visible[b] = visible(static_cast<SimBody>(b), t);
-  out.tip_ref = out.T_patient_ref_pointer * kPointerTipOffset;
-  out.tip_tracker = T_tracker_ref * out.tip_ref;
-  out.tip_ct = T_ref_ct_.R.transpose() * (out.tip_ref - T_ref_ct_.t);
+  out.tip_tracker = T_tracker_patient * tip_patient;
+  // Without a bump the patient frame is the reference's: no product, the figures stay bit for bit the same.
+  if (bumped) {
+    const RigidPose B_inv = B.inverse();
+    out.T_patient_ref_pointer = B_inv * T_patient_pointer;
+    out.tip_ref = B_inv * tip_patient;
+    out.T_patient_ref_ref2 = B_inv * config_.T_patient_ref2;
+  } else {
+    out.T_patient_ref_pointer = T_patient_pointer;
+    out.tip_ref = tip_patient;
+    out.T_patient_ref_ref2 = config_.T_patient_ref2;
+  }
+  out.tip_ct = T_ref_ct_.R.transpose() * (tip_patient - T_ref_ct_.t);
 }
 
 // ----- MarkerPoseSimulator -----
