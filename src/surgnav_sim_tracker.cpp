@@ -360,6 +360,325 @@ class ConsistencyTruthOutput {
   geometry_msgs::PoseStamped relation_msg_;
 };
 
+/// The node's own settings (the header comment lists them).
+struct NodeSettings {
+  double rate = 60.0;
+  int seed = 1;
+  std::string scene_path;
+  double duration = 0.0;
+  double start_delay = 0.0;
+  bool noise = true;
+  std::string lost_report = "none";
+};
+
+NodeSettings nodeSettings(ros::NodeHandle& pnh) {
+  NodeSettings s;
+  s.rate = param<double>(pnh, "rate", s.rate);
+  s.seed = param<int>(pnh, "seed", s.seed);
+  s.scene_path = param<std::string>(pnh, "scene", "");
+  s.duration = param<double>(pnh, "duration", s.duration);
+  s.start_delay = param<double>(pnh, "start_delay", s.start_delay);
+  s.noise = param<bool>(pnh, "noise", s.noise);
+  s.lost_report = param<std::string>(pnh, "lost_report", s.lost_report);
+  if (!(s.rate > 0.0 && s.rate <= 1000.0)) throw InvalidInputError("~rate must be in (0, 1000] Hz");
+  if (!(s.duration >= 0.0) || !std::isfinite(s.duration)) throw InvalidInputError("~duration must be >= 0 s");
+  if (!(s.start_delay >= 0.0) || !std::isfinite(s.start_delay)) {
+    throw InvalidInputError("~start_delay must be >= 0 s");
+  }
+  if (s.scene_path.empty()) {
+    throw InvalidInputError("~scene is not set (launch/sim.launch passes $(find surgnav)/config/default_scene.yaml)");
+  }
+  if (s.lost_report != "none" && s.lost_report != "nan" && s.lost_report != "stamp_zero") {
+    throw InvalidInputError("~lost_report must be none, nan or stamp_zero, got '" + s.lost_report + "'");
+  }
+  return s;
+}
+
+/// The output of one scripted tracked body: its publishers (PoseArray bodies share their topic's entry of
+/// `arrays`), reusable messages and noise model.
+std::unique_ptr<BodyOutput> makeBodyOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const TrackedBodyConfig& tb,
+                                           SimBody b, bool noise,
+                                           std::map<std::string, std::unique_ptr<ArrayOutput>>& arrays) {
+  auto out = std::make_unique<BodyOutput>();
+  out->body = b;
+  out->config = tb;
+  const std::string frame_id = tb.frame_id.empty() ? tb.parent : tb.frame_id;
+  switch (tb.message_type) {
+    case TrackerMessageType::PoseStamped:
+      out->pub = nh.advertise<geometry_msgs::PoseStamped>(tb.topic, 100);
+      break;
+    case TrackerMessageType::TransformStamped:
+      out->pub = nh.advertise<geometry_msgs::TransformStamped>(tb.topic, 100);
+      break;
+    case TrackerMessageType::PoseWithCovarianceStamped:
+      out->pub = nh.advertise<geometry_msgs::PoseWithCovarianceStamped>(tb.topic, 100);
+      break;
+    case TrackerMessageType::PoseArray: {
+      auto& a = arrays[tb.topic];
+      if (!a) {
+        a = std::make_unique<ArrayOutput>();
+        a->pub = nh.advertise<geometry_msgs::PoseArray>(tb.topic, 100);
+        a->msg.header.frame_id = frame_id;
+      }
+      if (a->msg.poses.size() <= static_cast<std::size_t>(tb.index)) a->msg.poses.resize(tb.index + 1, nanPose());
+      out->array = a.get();
+      break;
+    }
+  }
+  out->pose_msg.header.frame_id = frame_id;
+  out->transform_msg.header.frame_id = frame_id;
+  out->transform_msg.child_frame_id = tb.frame;
+  out->pwc_msg.header.frame_id = frame_id;
+  out->truth_msg.header.frame_id = tb.parent;
+  out->truth_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + tb.frame, 100);
+
+  const BodyErrorModelConfig& em = tb.error_model;
+  if (em.type == BodyErrorModelType::Markers) {
+    out->markers.emplace(em.markers, em.marker_covariances);
+    out->isotropic_markers = isIsotropicFle(em.marker_covariances);  // the node's rule (body_error_model.h)
+    if (out->isotropic_markers) {
+      out->marker_model = markerBodyErrorModel(em.markers, em.marker_covariances, Mat3::Identity(), em.fit);
+    }
+  } else if (em.type == BodyErrorModelType::Fixed) {
+    out->message_cov = em.covariance;
+  } else {
+    Vec6 sig;
+    sig << 2.5e-4, 2.5e-4, 2.5e-4, 1e-3, 1e-3, 1e-3;
+    out->message_cov = sig.cwiseAbs2().asDiagonal();
+  }
+  out->message_cov_sqrt = covarianceSqrt(out->message_cov);
+  ROS_INFO("surgnav_sim_tracker: %s on %s (%s, %s noise)", tb.frame.c_str(), tb.topic.c_str(),
+           toString(tb.message_type).c_str(), noise ? toString(em.type).c_str() : "no");
+  return out;
+}
+
+/// The outputs of the scene's tracked bodies that the scenario scripts (the others are warned about).
+std::vector<std::unique_ptr<BodyOutput>> makeBodyOutputs(ros::NodeHandle& nh, ros::NodeHandle& pnh,
+                                                         const SceneConfig& scene, bool noise,
+                                                         std::map<std::string, std::unique_ptr<ArrayOutput>>& arrays) {
+  std::vector<std::unique_ptr<BodyOutput>> bodies;
+  for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
+    SimBody b;
+    if (!bodyFromFrameName(tb.frame, b)) {
+      ROS_WARN("surgnav_sim_tracker: the scenario does not script tracked body '%s' (topic %s): not simulated",
+               tb.frame.c_str(), tb.topic.c_str());
+      continue;
+    }
+    bodies.push_back(makeBodyOutput(nh, pnh, tb, b, noise, arrays));
+  }
+  return bodies;
+}
+
+/// The simulated arm when the scene has the kinematic chain 'arm' and ~robot is true; null otherwise.
+std::unique_ptr<RobotOutput> makeRobotOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const SceneConfig& scene,
+                                             const NodeSettings& s) {
+  std::unique_ptr<RobotOutput> robot;
+  const bool simulate_robot = param<bool>(pnh, "robot", true);
+  for (const KinematicChainConfig& chain : scene.kinematic_chains) {
+    if (chain.name == kSimArmChainName && simulate_robot) {
+      robot = std::make_unique<RobotOutput>(nh, pnh, scene, chain, static_cast<unsigned>(s.seed), s.noise);
+    } else if (chain.name == kSimArmChainName) {
+      ROS_INFO("surgnav_sim_tracker: ~robot is false: kinematic chain '%s' not simulated", chain.name.c_str());
+    } else {
+      ROS_WARN("surgnav_sim_tracker: the scenario does not script kinematic chain '%s' (topic %s): not simulated",
+               chain.name.c_str(), chain.joint_states_topic.c_str());
+    }
+  }
+  return robot;
+}
+
+/// The scenario's timeline, fiducials, registration and occlusion schedule as parameters for scripts.
+void setScenarioParams(ros::NodeHandle& pnh, const SimScenario& scenario) {
+  std::vector<std::string> names;
+  std::vector<double> starts, ends;
+  for (const SimPhase& p : scenario.phases()) {
+    names.push_back(p.name);
+    starts.push_back(p.start);
+    ends.push_back(p.end);
+  }
+  pnh.setParam("total_duration", scenario.totalDuration());
+  pnh.setParam("phase_names", names);
+  pnh.setParam("phase_starts", starts);
+  pnh.setParam("phase_ends", ends);
+  std::vector<double> fct, fref;
+  for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
+    for (int i = 0; i < 3; ++i) {
+      fct.push_back(scenario.fiducialsCt()[k](i));
+      fref.push_back(scenario.fiducialsRef()[k](i));
+    }
+  }
+  pnh.setParam("fiducials_ct", fct);
+  pnh.setParam("fiducials_ref", fref);
+  pnh.setParam("T_patient_ref_ct", poseVector(scenario.T_patient_ref_ct()));
+  std::vector<std::string> occ;
+  for (const SimOcclusion& o : scenario.occlusions()) {
+    char buf[128];
+    std::snprintf(buf, sizeof buf, "%s %.3f %.3f", frameName(o.body), o.start, o.end);
+    occ.emplace_back(buf);
+    ROS_INFO("surgnav_sim_tracker: occlusion of %s in [%.3f, %.3f) s", frameName(o.body), o.start, o.end);
+  }
+  pnh.setParam("occlusion_schedule", occ);
+}
+
+/// The ground truth that does not change, latched: the registration (ct, republished after a bump by
+/// ConsistencyTruthOutput), the tip offset, the fiducials.
+struct LatchedTruthOutput {
+  explicit LatchedTruthOutput(ros::NodeHandle& pnh)
+      : ct(pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/ct", 1, true)),
+        tip(pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/pointer_tip", 1, true)),
+        fiducials_ct(pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ct", 1, true)),
+        fiducials_ref(pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ref", 1, true)) {}
+
+  void publish(const SimScenario& scenario, const ros::Time& now) {
+    geometry_msgs::PoseStamped ct_msg;
+    ct_msg.header.stamp = now;
+    ct_msg.header.frame_id = "patient_ref";
+    ct_msg.pose = ros_conv::toPoseMsg(scenario.T_patient_ref_ct().R, scenario.T_patient_ref_ct().t);
+    ct.publish(ct_msg);
+    geometry_msgs::PoseStamped tip_msg;
+    tip_msg.header.stamp = now;
+    tip_msg.header.frame_id = "pointer";
+    tip_msg.pose = ros_conv::toPoseMsg(Mat3::Identity(), kPointerTipOffset);
+    tip.publish(tip_msg);
+    geometry_msgs::PoseArray fct, fref;
+    fct.header.stamp = fref.header.stamp = now;
+    fct.header.frame_id = "ct";
+    fref.header.frame_id = "patient_ref";
+    for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
+      fct.poses.push_back(ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsCt()[k]));
+      fref.poses.push_back(ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsRef()[k]));
+    }
+    fiducials_ct.publish(fct);
+    fiducials_ref.publish(fref);
+  }
+
+  ros::Publisher ct, tip, fiducials_ct, fiducials_ref;
+};
+
+/// Waits start_delay s of wall time and, under use_sim_time, for the first /clock message (so that no sample is
+/// stamped 0). False when ROS shut down meanwhile.
+bool waitForStart(double start_delay) {
+  if (start_delay > 0.0) ros::WallDuration(start_delay).sleep();
+  while (ros::ok() && !ros::Time::isValid()) ros::WallDuration(0.01).sleep();
+  if (!ros::ok()) return false;
+  while (ros::ok() && ros::Time::now().isZero()) ros::WallDuration(0.01).sleep();
+  return ros::ok();
+}
+
+/// Pacing by absolute wall-time deadlines (no drift); after a stall of more than 0.2 s the pacing restarts.
+class Pacer {
+ public:
+  explicit Pacer(double period) : period_(period), t0_(ros::WallTime::now()) {}
+
+  /// Sleeps until sample k is due.
+  void wait(long k) {
+    const ros::WallTime deadline = t0_ + ros::WallDuration(static_cast<double>(k - k0_) * period_);
+    const ros::WallTime now = ros::WallTime::now();
+    if (deadline > now) {
+      (deadline - now).sleep();
+    } else if ((now - deadline).toSec() > 0.2) {
+      ROS_WARN_THROTTLE(5.0, "surgnav_sim_tracker: %.3f s behind schedule, restarting the pacing",
+                        (now - deadline).toSec());
+      t0_ = now;
+      k0_ = k;
+    }
+  }
+
+ private:
+  double period_;
+  ros::WallTime t0_;
+  long k0_ = 0;  // sample index at t0_
+};
+
+/// The noise of the tracker's measurements (one stream for every body, from the seed).
+struct MeasurementNoise {
+  explicit MeasurementNoise(int seed) {
+    std::seed_seq seq{static_cast<unsigned>(seed), 0x5eedu};
+    rng.seed(seq);
+  }
+  std::mt19937 rng;
+  std::normal_distribution<double> normal{0.0, 1.0};
+};
+
+/// What the tracker sends for a body it cannot see (lost_report): nothing, a NaN pose or the last pose stamped 0;
+/// PoseArray bodies get NaN at their index.
+void publishLost(BodyOutput& out, const ros::Time& stamp, const std::string& lost_report) {
+  if (out.array) {
+    out.array->msg.poses[out.config.index] = nanPose();
+  } else if (lost_report == "nan" && out.config.message_type == TrackerMessageType::PoseStamped) {
+    out.pose_msg.header.stamp = stamp;
+    out.pose_msg.pose = nanPose();
+    out.pub.publish(out.pose_msg);
+  } else if (lost_report == "stamp_zero" && out.config.message_type == TrackerMessageType::PoseStamped) {
+    out.pose_msg.header.stamp = ros::Time(0);
+    out.pub.publish(out.pose_msg);
+  }
+}
+
+/// One sample of a body: its ground truth, then the measurement (noisy when `noise`) in the body's message type,
+/// or what the driver sends while it is occluded. PoseArray bodies only fill their entry (published per topic).
+void publishBody(BodyOutput& out, const SimTruth& truth, const ros::Time& stamp, const NodeSettings& s,
+                 MeasurementNoise& noise) {
+  const RigidPose& T_true = truth.pose(out.body);
+  out.truth_msg.header.stamp = stamp;
+  out.truth_msg.pose = ros_conv::toPoseMsg(T_true.R, T_true.t);
+  out.truth_pub.publish(out.truth_msg);
+  if (!truth.isVisible(out.body)) {
+    publishLost(out, stamp, s.lost_report);
+    return;
+  }
+
+  RigidPose T = T_true;
+  Mat6 cov_message = out.message_cov;
+  if (out.markers) {
+    if (s.noise) T = out.markers->measure(T_true, noise.rng);
+    const BodyErrorModel model =
+        out.isotropic_markers ? out.marker_model
+                              : markerBodyErrorModel(out.config.error_model.markers,
+                                                     out.config.error_model.marker_covariances, T.R,
+                                                     out.config.error_model.fit);
+    if (out.config.message_type == TrackerMessageType::PoseWithCovarianceStamped) {
+      cov_message = toMessageCovariance(T.R, model.covariance);
+    }
+  } else if (s.noise) {
+    Vec6 z;
+    for (int i = 0; i < 6; ++i) z(i) = noise.normal(noise.rng);
+    const Vec6 m = out.message_cov_sqrt * z;  // [dt; dtheta], tracker frame: T_true = (t + dt, Exp(dth) R)
+    T.t = T_true.t - m.head<3>();
+    T.R = expSO3(-m.tail<3>()) * T_true.R;
+  }
+  const double scale = out.config.unit_scale;
+  const Vec3 t_msg = T.t / scale;
+  switch (out.config.message_type) {
+    case TrackerMessageType::PoseStamped:
+      out.pose_msg.header.stamp = stamp;
+      out.pose_msg.pose = ros_conv::toPoseMsg(T.R, t_msg);
+      out.pub.publish(out.pose_msg);
+      break;
+    case TrackerMessageType::TransformStamped:
+      out.transform_msg.header.stamp = stamp;
+      out.transform_msg.transform = ros_conv::toTransformMsg(T.R, t_msg);
+      out.pub.publish(out.transform_msg);
+      break;
+    case TrackerMessageType::PoseWithCovarianceStamped: {
+      out.pwc_msg.header.stamp = stamp;
+      out.pwc_msg.pose.pose = ros_conv::toPoseMsg(T.R, t_msg);
+      // In message units: the translation blocks scale by 1/s (the node multiplies back by s).
+      for (int i = 0; i < 6; ++i) {
+        for (int j = 0; j < 6; ++j) {
+          const double f = (i < 3 ? 1.0 / scale : 1.0) * (j < 3 ? 1.0 / scale : 1.0);
+          out.pwc_msg.pose.covariance[6 * i + j] = f * cov_message(i, j);
+        }
+      }
+      out.pub.publish(out.pwc_msg);
+      break;
+    }
+    case TrackerMessageType::PoseArray:
+      out.array->msg.poses[out.config.index] = ros_conv::toPoseMsg(T.R, t_msg);
+      break;
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -367,216 +686,49 @@ int main(int argc, char** argv) {
   ros::NodeHandle nh;
   ros::NodeHandle pnh("~");
   try {
-    const double rate = param<double>(pnh, "rate", 60.0);
-    const int seed = param<int>(pnh, "seed", 1);
-    const std::string scene_path = param<std::string>(pnh, "scene", "");
-    const double duration = param<double>(pnh, "duration", 0.0);
-    const double start_delay = param<double>(pnh, "start_delay", 0.0);
-    const bool noise = param<bool>(pnh, "noise", true);
-    if (!(rate > 0.0 && rate <= 1000.0)) throw InvalidInputError("~rate must be in (0, 1000] Hz");
-    if (!(duration >= 0.0) || !std::isfinite(duration)) throw InvalidInputError("~duration must be >= 0 s");
-    if (!(start_delay >= 0.0) || !std::isfinite(start_delay)) throw InvalidInputError("~start_delay must be >= 0 s");
-    if (scene_path.empty()) {
-      throw InvalidInputError("~scene is not set (launch/sim.launch passes $(find surgnav)/config/default_scene.yaml)");
-    }
-
-    const SimScenario scenario(scenarioConfig(pnh, static_cast<unsigned>(seed)));
-
-    const std::string lost_report = param<std::string>(pnh, "lost_report", "none");
-    if (lost_report != "none" && lost_report != "nan" && lost_report != "stamp_zero") {
-      throw InvalidInputError("~lost_report must be none, nan or stamp_zero, got '" + lost_report + "'");
-    }
-    const SceneConfig scene = loadSceneConfigFile(scene_path);
-    std::vector<std::unique_ptr<BodyOutput>> bodies;
+    const NodeSettings settings = nodeSettings(pnh);
+    const SimScenario scenario(scenarioConfig(pnh, static_cast<unsigned>(settings.seed)));
+    const SceneConfig scene = loadSceneConfigFile(settings.scene_path);
     std::map<std::string, std::unique_ptr<ArrayOutput>> arrays;
-    for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
-      SimBody b;
-      if (!bodyFromFrameName(tb.frame, b)) {
-        ROS_WARN("surgnav_sim_tracker: the scenario does not script tracked body '%s' (topic %s): not simulated",
-                 tb.frame.c_str(), tb.topic.c_str());
-        continue;
-      }
-      auto out = std::make_unique<BodyOutput>();
-      out->body = b;
-      out->config = tb;
-      const std::string frame_id = tb.frame_id.empty() ? tb.parent : tb.frame_id;
-      switch (tb.message_type) {
-        case TrackerMessageType::PoseStamped:
-          out->pub = nh.advertise<geometry_msgs::PoseStamped>(tb.topic, 100);
-          break;
-        case TrackerMessageType::TransformStamped:
-          out->pub = nh.advertise<geometry_msgs::TransformStamped>(tb.topic, 100);
-          break;
-        case TrackerMessageType::PoseWithCovarianceStamped:
-          out->pub = nh.advertise<geometry_msgs::PoseWithCovarianceStamped>(tb.topic, 100);
-          break;
-        case TrackerMessageType::PoseArray: {
-          auto& a = arrays[tb.topic];
-          if (!a) {
-            a = std::make_unique<ArrayOutput>();
-            a->pub = nh.advertise<geometry_msgs::PoseArray>(tb.topic, 100);
-            a->msg.header.frame_id = frame_id;
-          }
-          if (a->msg.poses.size() <= static_cast<std::size_t>(tb.index)) a->msg.poses.resize(tb.index + 1, nanPose());
-          out->array = a.get();
-          break;
-        }
-      }
-      out->pose_msg.header.frame_id = frame_id;
-      out->transform_msg.header.frame_id = frame_id;
-      out->transform_msg.child_frame_id = tb.frame;
-      out->pwc_msg.header.frame_id = frame_id;
-      out->truth_msg.header.frame_id = tb.parent;
-      out->truth_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + tb.frame, 100);
-
-      const BodyErrorModelConfig& em = tb.error_model;
-      if (em.type == BodyErrorModelType::Markers) {
-        out->markers.emplace(em.markers, em.marker_covariances);
-        out->isotropic_markers = isIsotropicFle(em.marker_covariances);  // the node's rule (body_error_model.h)
-        if (out->isotropic_markers) {
-          out->marker_model = markerBodyErrorModel(em.markers, em.marker_covariances, Mat3::Identity(), em.fit);
-        }
-      } else if (em.type == BodyErrorModelType::Fixed) {
-        out->message_cov = em.covariance;
-      } else {
-        Vec6 sig;
-        sig << 2.5e-4, 2.5e-4, 2.5e-4, 1e-3, 1e-3, 1e-3;
-        out->message_cov = sig.cwiseAbs2().asDiagonal();
-      }
-      out->message_cov_sqrt = covarianceSqrt(out->message_cov);
-      ROS_INFO("surgnav_sim_tracker: %s on %s (%s, %s noise)", tb.frame.c_str(), tb.topic.c_str(),
-               toString(tb.message_type).c_str(), noise ? toString(em.type).c_str() : "no");
-      bodies.push_back(std::move(out));
-    }
-    std::unique_ptr<RobotOutput> robot;
-    const bool simulate_robot = param<bool>(pnh, "robot", true);
-    for (const KinematicChainConfig& chain : scene.kinematic_chains) {
-      if (chain.name == kSimArmChainName && simulate_robot) {
-        robot = std::make_unique<RobotOutput>(nh, pnh, scene, chain, static_cast<unsigned>(seed), noise);
-      } else if (chain.name == kSimArmChainName) {
-        ROS_INFO("surgnav_sim_tracker: ~robot is false: kinematic chain '%s' not simulated", chain.name.c_str());
-      } else {
-        ROS_WARN("surgnav_sim_tracker: the scenario does not script kinematic chain '%s' (topic %s): not simulated",
-                 chain.name.c_str(), chain.joint_states_topic.c_str());
-      }
-    }
+    std::vector<std::unique_ptr<BodyOutput>> bodies = makeBodyOutputs(nh, pnh, scene, settings.noise, arrays);
+    std::unique_ptr<RobotOutput> robot = makeRobotOutput(nh, pnh, scene, settings);
     if (bodies.empty() && !robot) {
-      throw InvalidInputError("scene '" + scene_path + "' has no body or robot the scenario scripts");
+      throw InvalidInputError("scene '" + settings.scene_path + "' has no body or robot the scenario scripts");
     }
     const bool with_ref2 = std::any_of(bodies.begin(), bodies.end(), [](const std::unique_ptr<BodyOutput>& b) {
       return b->body == SimBody::PatientRef2;
     });
     ConsistencyTruthOutput consistency_truth(pnh, scenario, with_ref2);
-
-    // ----- ground truth that does not change: latched -----
+    LatchedTruthOutput latched(pnh);
     ros::Publisher phase_pub = pnh.advertise<std_msgs::String>("phase", 1, true);
     ros::Publisher tip_ct_pub = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/pointer_tip_in_ct", 100);
-    ros::Publisher ct_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/ct", 1, true);
-    ros::Publisher tip_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/pointer_tip", 1, true);
-    ros::Publisher fid_ct_pub = pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ct", 1, true);
-    ros::Publisher fid_ref_pub = pnh.advertise<geometry_msgs::PoseArray>("ground_truth/fiducials_ref", 1, true);
-
     std_msgs::String phase_msg;
     phase_msg.data = "waiting";
     phase_pub.publish(phase_msg);
+    setScenarioParams(pnh, scenario);
 
-    // Parameters for scripts.
-    {
-      std::vector<std::string> names;
-      std::vector<double> starts, ends;
-      for (const SimPhase& p : scenario.phases()) {
-        names.push_back(p.name);
-        starts.push_back(p.start);
-        ends.push_back(p.end);
-      }
-      pnh.setParam("total_duration", scenario.totalDuration());
-      pnh.setParam("phase_names", names);
-      pnh.setParam("phase_starts", starts);
-      pnh.setParam("phase_ends", ends);
-      std::vector<double> fct, fref;
-      for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
-        for (int i = 0; i < 3; ++i) {
-          fct.push_back(scenario.fiducialsCt()[k](i));
-          fref.push_back(scenario.fiducialsRef()[k](i));
-        }
-      }
-      pnh.setParam("fiducials_ct", fct);
-      pnh.setParam("fiducials_ref", fref);
-      pnh.setParam("T_patient_ref_ct", poseVector(scenario.T_patient_ref_ct()));
-      std::vector<std::string> occ;
-      for (const SimOcclusion& o : scenario.occlusions()) {
-        char buf[128];
-        std::snprintf(buf, sizeof buf, "%s %.3f %.3f", frameName(o.body), o.start, o.end);
-        occ.emplace_back(buf);
-        ROS_INFO("surgnav_sim_tracker: occlusion of %s in [%.3f, %.3f) s", frameName(o.body), o.start, o.end);
-      }
-      pnh.setParam("occlusion_schedule", occ);
-    }
+    if (!waitForStart(settings.start_delay)) return 0;
+    const ros::Time start = ros::Time::now();
+    latched.publish(scenario, start);
+    consistency_truth.publishStatic(start);
 
-    if (start_delay > 0.0) ros::WallDuration(start_delay).sleep();
-    // Under use_sim_time, wait for the first /clock message so that no sample is stamped 0.
-    while (ros::ok() && !ros::Time::isValid()) ros::WallDuration(0.01).sleep();
-    if (!ros::ok()) return 0;
-    while (ros::ok() && ros::Time::now().isZero()) ros::WallDuration(0.01).sleep();
-
-    {
-      const ros::Time now = ros::Time::now();
-      geometry_msgs::PoseStamped ct;
-      ct.header.stamp = now;
-      ct.header.frame_id = "patient_ref";
-      ct.pose = ros_conv::toPoseMsg(scenario.T_patient_ref_ct().R, scenario.T_patient_ref_ct().t);
-      ct_pub.publish(ct);
-      geometry_msgs::PoseStamped tip;
-      tip.header.stamp = now;
-      tip.header.frame_id = "pointer";
-      tip.pose = ros_conv::toPoseMsg(Mat3::Identity(), kPointerTipOffset);
-      tip_pub.publish(tip);
-      geometry_msgs::PoseArray fct, fref;
-      fct.header.stamp = fref.header.stamp = now;
-      fct.header.frame_id = "ct";
-      fref.header.frame_id = "patient_ref";
-      for (std::size_t k = 0; k < scenario.fiducialsCt().size(); ++k) {
-        geometry_msgs::Pose p;
-        p = ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsCt()[k]);
-        fct.poses.push_back(p);
-        p = ros_conv::toPoseMsg(Mat3::Identity(), scenario.fiducialsRef()[k]);
-        fref.poses.push_back(p);
-      }
-      fid_ct_pub.publish(fct);
-      fid_ref_pub.publish(fref);
-      consistency_truth.publishStatic(now);
-    }
-
-    std::seed_seq seq{static_cast<unsigned>(seed), 0x5eedu};
-    std::mt19937 rng(seq);
-    std::normal_distribution<double> normal(0.0, 1.0);
+    MeasurementNoise noise(settings.seed);
     geometry_msgs::PointStamped tip_ct_msg;
     tip_ct_msg.header.frame_id = "ct";
     SimTruth truth;
-
-    const double period = 1.0 / rate;
+    const double period = 1.0 / settings.rate;
     const double total = scenario.totalDuration();
-    ROS_INFO("surgnav_sim_tracker: %zu bodies at %.1f Hz, seed %d, scenario %.1f s, %s", bodies.size(), rate, seed,
-             total, duration > 0.0 ? ("duration " + std::to_string(duration) + " s").c_str() : "looping");
+    ROS_INFO("surgnav_sim_tracker: %zu bodies at %.1f Hz, seed %d, scenario %.1f s, %s", bodies.size(),
+             settings.rate, settings.seed, total,
+             settings.duration > 0.0 ? ("duration " + std::to_string(settings.duration) + " s").c_str() : "looping");
 
     int last_phase = -1;
     long last_loop = -1;
-    ros::WallTime t0 = ros::WallTime::now();
-    long k0 = 0;  // sample index at t0 (pacing restarts after a long stall)
+    Pacer pacer(period);
     for (long k = 0; ros::ok(); ++k) {
       const double elapsed = static_cast<double>(k) * period;  // scenario time since the start, s
-      if (duration > 0.0 && elapsed >= duration) break;
-      // Pace by absolute deadlines (no drift); after a stall of more than 0.2 s restart the pacing.
-      const ros::WallTime deadline = t0 + ros::WallDuration(static_cast<double>(k - k0) * period);
-      const ros::WallTime wall_now = ros::WallTime::now();
-      if (deadline > wall_now) {
-        (deadline - wall_now).sleep();
-      } else if ((wall_now - deadline).toSec() > 0.2) {
-        ROS_WARN_THROTTLE(5.0, "surgnav_sim_tracker: %.3f s behind schedule, restarting the pacing",
-                          (wall_now - deadline).toSec());
-        t0 = wall_now;
-        k0 = k;
-      }
+      if (settings.duration > 0.0 && elapsed >= settings.duration) break;
+      pacer.wait(k);
       const long loop = static_cast<long>(std::floor(elapsed / total));
       const double ts = elapsed - static_cast<double>(loop) * total;
       scenario.truth(ts, elapsed, truth);
@@ -588,77 +740,7 @@ int main(int argc, char** argv) {
         last_loop = loop;
       }
       const ros::Time stamp = ros::Time::now();
-
-      for (auto& out : bodies) {
-        const RigidPose& T_true = truth.pose(out->body);
-        out->truth_msg.header.stamp = stamp;
-        out->truth_msg.pose = ros_conv::toPoseMsg(T_true.R, T_true.t);
-        out->truth_pub.publish(out->truth_msg);
-        if (!truth.isVisible(out->body)) {
-          // What the driver sends for a tool it cannot see.
-          if (out->array) {
-            out->array->msg.poses[out->config.index] = nanPose();
-          } else if (lost_report == "nan" && out->config.message_type == TrackerMessageType::PoseStamped) {
-            out->pose_msg.header.stamp = stamp;
-            out->pose_msg.pose = nanPose();
-            out->pub.publish(out->pose_msg);
-          } else if (lost_report == "stamp_zero" && out->config.message_type == TrackerMessageType::PoseStamped) {
-            out->pose_msg.header.stamp = ros::Time(0);
-            out->pub.publish(out->pose_msg);
-          }
-          continue;
-        }
-
-        RigidPose T = T_true;
-        Mat6 cov_message = out->message_cov;
-        if (out->markers) {
-          if (noise) T = out->markers->measure(T_true, rng);
-          const BodyErrorModel model =
-              out->isotropic_markers
-                  ? out->marker_model
-                  : markerBodyErrorModel(out->config.error_model.markers, out->config.error_model.marker_covariances,
-                                         T.R, out->config.error_model.fit);
-          if (out->config.message_type == TrackerMessageType::PoseWithCovarianceStamped) {
-            cov_message = toMessageCovariance(T.R, model.covariance);
-          }
-        } else if (noise) {
-          Vec6 z;
-          for (int i = 0; i < 6; ++i) z(i) = normal(rng);
-          const Vec6 m = out->message_cov_sqrt * z;  // [dt; dtheta], tracker frame: T_true = (t + dt, Exp(dth) R)
-          T.t = T_true.t - m.head<3>();
-          T.R = expSO3(-m.tail<3>()) * T_true.R;
-        }
-        const double s = out->config.unit_scale;
-        const Vec3 t_msg = T.t / s;
-        switch (out->config.message_type) {
-          case TrackerMessageType::PoseStamped:
-            out->pose_msg.header.stamp = stamp;
-            out->pose_msg.pose = ros_conv::toPoseMsg(T.R, t_msg);
-            out->pub.publish(out->pose_msg);
-            break;
-          case TrackerMessageType::TransformStamped:
-            out->transform_msg.header.stamp = stamp;
-            out->transform_msg.transform = ros_conv::toTransformMsg(T.R, t_msg);
-            out->pub.publish(out->transform_msg);
-            break;
-          case TrackerMessageType::PoseWithCovarianceStamped: {
-            out->pwc_msg.header.stamp = stamp;
-            out->pwc_msg.pose.pose = ros_conv::toPoseMsg(T.R, t_msg);
-            // In message units: the translation blocks scale by 1/s (the node multiplies back by s).
-            for (int i = 0; i < 6; ++i) {
-              for (int j = 0; j < 6; ++j) {
-                const double f = (i < 3 ? 1.0 / s : 1.0) * (j < 3 ? 1.0 / s : 1.0);
-                out->pwc_msg.pose.covariance[6 * i + j] = f * cov_message(i, j);
-              }
-            }
-            out->pub.publish(out->pwc_msg);
-            break;
-          }
-          case TrackerMessageType::PoseArray:
-            out->array->msg.poses[out->config.index] = ros_conv::toPoseMsg(T.R, t_msg);
-            break;
-        }
-      }
+      for (auto& out : bodies) publishBody(*out, truth, stamp, settings, noise);
       for (auto& [topic, a] : arrays) {
         a->msg.header.stamp = stamp;
         a->pub.publish(a->msg);
@@ -668,14 +750,14 @@ int main(int argc, char** argv) {
       tip_ct_msg.point.y = truth.tip_ct.y();
       tip_ct_msg.point.z = truth.tip_ct.z();
       tip_ct_pub.publish(tip_ct_msg);
-      consistency_truth.publish(stamp, elapsed, truth, ct_pub);
+      consistency_truth.publish(stamp, elapsed, truth, latched.ct);
       if (robot) robot->publish(stamp, elapsed, truth.pose(SimBody::PatientRef));
     }
 
     if (ros::ok()) {
       phase_msg.data = "done";
       phase_pub.publish(phase_msg);
-      ROS_INFO("surgnav_sim_tracker: duration %.1f s reached: done", duration);
+      ROS_INFO("surgnav_sim_tracker: duration %.1f s reached: done", settings.duration);
       ros::WallDuration(0.5).sleep();  // let the latched "done" reach the subscribers
     }
     return 0;
