@@ -1,6 +1,7 @@
 // The node's services: ROS glue over the core. Every handler catches at its boundary: a failure answers
 // success = false with a message naming the frame, field or value; no call can crash the node. Writes go through
 // the core's write path (calibration_store.h) with the caller's id from the connection header.
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -327,8 +328,12 @@ bool NavigationNode::onVerifyPoint(VerifyPoint::Request& req, VerifyPoint::Respo
       throw InvalidInputError("verify_point refused: the chain '" + req.image_frame + "' <- '" + req.tip_frame +
                               "' is " + toString(now.status) + ": " + now.message);
     }
-    const StillWindow::Average a =
-        collectStill(req.tip_frame, req.image_frame, Vec3::Zero(), duration, 0.5e-3, std::min(3.0 * duration, kMaxDuration));
+    // Still = no motion beyond the tracker's own jitter: 0.5 mm RMS or twice the chain's predicted RMS at the tip,
+    // whichever is larger. (A fixed 0.5 mm never completed a window with a Polaris-class pointer, whose tip in CT
+    // jitters by about 0.65 mm RMS: make demo SCENARIO=bump.)
+    const double max_motion = std::max(0.5e-3, 2.0 * now.point.position.rms);
+    const StillWindow::Average a = collectStill(req.tip_frame, req.image_frame, Vec3::Zero(), duration, max_motion,
+                                                std::min(3.0 * duration, kMaxDuration));
     const LandmarkVerification v = verifyLandmark(a.mean, a.covariance, landmark, req.landmark_rms, confidence);
     res.measured.header.frame_id = req.image_frame;
     res.measured.header.stamp = ros_conv::toRosTime(a.last_stamp);

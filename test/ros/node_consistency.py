@@ -7,6 +7,7 @@ with fuse fuses a consistent re-registration and refuses an inconsistent one wit
 """
 import math
 import os
+import random
 import signal
 import subprocess
 import tempfile
@@ -49,6 +50,8 @@ class Streamer:
     def __init__(self):
         self.pubs = {k: rospy.Publisher('/cons_test/' + k, PoseStamped, queue_size=10) for k in ('ref', 'ref2', 'pointer')}
         self.bump = 0.0
+        self.jitter = 0.0  # m, per-axis Gaussian noise of the pointer's position (a real tracker's jitter)
+        self.rng = random.Random(7)
         self.stop_event = threading.Event()
         self.thread = threading.Thread(target=self.run)
 
@@ -65,7 +68,9 @@ class Streamer:
             now = rospy.Time.now()
             self.send('ref', REF, now)
             self.send('ref2', (REF2[0] + self.bump, REF2[1], REF2[2]), now)
-            self.send('pointer', (TIP[0], TIP[1], TIP[2] + 0.16), now)  # the tip is 0.16 m below the pointer origin
+            j = [self.rng.gauss(0.0, self.jitter) for _ in range(3)]
+            # the tip is 0.16 m below the pointer origin
+            self.send('pointer', (TIP[0] + j[0], TIP[1] + j[1], TIP[2] + 0.16 + j[2]), now)
             time.sleep(0.01)
 
     def __enter__(self):
@@ -173,7 +178,7 @@ class TestConsistency(unittest.TestCase):
     def test_2_verify_point(self):
         self.start()
         try:
-            with Streamer():
+            with Streamer() as streamer:
                 time.sleep(0.5)
                 verify = rospy.ServiceProxy(self.ns + 'verify_point', VerifyPoint)
                 lk = rospy.ServiceProxy(self.ns + 'lookup', LookupPose)(target_frame='ct', source_frame='pointer_tip')
@@ -190,6 +195,16 @@ class TestConsistency(unittest.TestCase):
                 self.assertTrue(bad.success, bad.message)
                 self.assertFalse(bad.consistent)
                 self.assertIn('NOT consistent', bad.message)
+                # A tip that jitters by 0.4 mm per axis (0.7 mm RMS, within the chain's predicted error) is still:
+                # the window's motion threshold follows the predicted RMS (a fixed 0.5 mm never completed one).
+                streamer.jitter = 0.0004
+                time.sleep(0.3)
+                jittery = verify(tip_frame='pointer_tip', image_frame='ct', landmark=Point(p.x, p.y, p.z),
+                                 landmark_rms=0.0005, duration=0.5)
+                self.assertTrue(jittery.success, jittery.message)
+                self.assertTrue(jittery.consistent, jittery.message)
+                self.assertLess(jittery.distance, 0.0005)
+                streamer.jitter = 0.0
             # No tracking: refused at once.
             time.sleep(0.5)
             t0 = time.time()
