@@ -234,7 +234,7 @@ catkin_install_python(PROGRAMS
   scripts/convert_real_data.py scripts/demo_session.py scripts/demo_robot_session.py scripts/plus_landmark_registration.py
   scripts/igtl_latency_client.py scripts/demo_bump_session.py scripts/consistency_false_alarms.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
-# Imported by the two consistency scripts beside them (a module, not a program).
-install(FILES scripts/consistency_figures.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+# Modules the demo and consistency scripts import from beside them (not programs).
+install(FILES scripts/demo_common.py scripts/consistency_figures.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config doc DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

@@ -24,12 +24,13 @@ from geometry_msgs.msg import Point, PoseArray
 # The sibling modules: from the source directory also when run through a catkin relay script (whose own
 # directory holds relays, not the modules).
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
-import consistency_figures as cf
+import consistency_figures as cf  # noqa: E402
+import demo_common as dc  # noqa: E402
 from surgnav.msg import Consistency, ErrorBound
 from surgnav.srv import CaptureRelation, RegisterPoints
 
-NODE = "/surgnav"
-SIM = "/surgnav_sim_tracker"
+NODE = dc.NODE
+SIM = dc.SIM
 CHECK = "second_reference"
 GUARDED = "pointer_tip_in_ct"
 RATE = 60.0  # Hz, the simulator's default
@@ -110,10 +111,7 @@ def report(rec, minutes):
         x = d2 > thr
         rows.append(("at confidence %.3f (d2 > %.2f)" % (c, thr), "%.2e of stamps (nominal %.0e), %d episodes" % (
             x.mean(), 1.0 - c, cf.episodes(x))))
-    print("== false alarms of '%s' (confidence %.3f), no bump" % (CHECK, confidence), flush=True)
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print("  %-*s  %s" % (width, k, v), flush=True)
+    dc.print_table(rows, "false alarms of '%s' (confidence %.3f), no bump" % (CHECK, confidence))
     return len(stamps)
 
 

@@ -12,8 +12,9 @@ The default workflow (pivot, fiducials, registration) and then:
 5. a summary and the plot build/demo/demo_bump_tip_error.png: the unguarded watch's true error and bound (what
    navigation would show without the check) with the bump and the alarm marked.
 
-Exit status 0 only if the workflow succeeded and the bump was caught (the check and the guarded watch INCONSISTENT
-after it). Started by scripts/run_demo.sh (SCENARIO=bump).
+Exit status 0 only if the workflow succeeded, no alarm fired before the bump (neither the check nor the guarded
+watch INCONSISTENT) and the bump was caught (both INCONSISTENT after it). Started by scripts/run_demo.sh
+(SCENARIO=bump).
 """
 import argparse
 import math
@@ -27,10 +28,11 @@ from geometry_msgs.msg import Point, PointStamped, PoseArray, PoseStamped
 # The sibling modules: from the source directory also when run through a catkin relay script (whose own
 # directory holds relays, not the modules).
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
-import consistency_figures as cf
-import demo_session as ds
-from surgnav.msg import Consistency, ErrorBound
-from surgnav.srv import CaptureRelation, LookupPose, VerifyPoint
+import consistency_figures as cf  # noqa: E402
+import demo_common as dc  # noqa: E402
+import demo_session as ds  # noqa: E402
+from surgnav.msg import Consistency, ErrorBound  # noqa: E402
+from surgnav.srv import CaptureRelation, LookupPose, VerifyPoint  # noqa: E402
 
 CHECK = "second_reference"
 GUARDED = "pointer_tip_in_ct"
@@ -76,11 +78,11 @@ class BumpSession(ds.Session):
 def verify(s, landmark, label, args):
     """~verify_point on the landmark while the pointer rests on it (phase label). Returns the response."""
     s.wait_phase(lambda p: p == label, 90)
-    r = rospy.ServiceProxy(ds.NODE + "/verify_point", VerifyPoint)(
+    r = rospy.ServiceProxy(dc.NODE + "/verify_point", VerifyPoint)(
         tip_frame="pointer_tip", image_frame="ct", landmark=landmark, landmark_rms=args.landmark_rms,
         duration=1.0, confidence=0.95)
     if not r.success:
-        ds.fail("verify_point (%s): %s" % (label, r.message))
+        dc.fail("verify_point (%s): %s" % (label, r.message))
     print("   verify_point: " + r.message, flush=True)
     return r
 
@@ -107,27 +109,27 @@ def main():
     rospy.init_node("surgnav_demo_bump", disable_signals=True)
     s = BumpSession(args)
     ds.subscribe(s)
-    rospy.Subscriber(ds.NODE + "/consistency", Consistency, s.on_consistency, queue_size=1000)
-    rospy.Subscriber(ds.NODE + "/error_bounds", ErrorBound, s.on_guarded, queue_size=1000)
-    rospy.Subscriber(ds.SIM + "/ground_truth/bump", PoseStamped, s.on_bump)
-    fiducials_ct = rospy.wait_for_message(ds.SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
-    landmark = rospy.wait_for_message(ds.SIM + "/ground_truth/landmark_ct", PointStamped, timeout=30).point
-    change = np.array(rospy.get_param(ds.SIM + "/bump/relation_change"))
-    bump_time = rospy.get_param(ds.SIM + "/bump/time")
+    rospy.Subscriber(dc.NODE + "/consistency", Consistency, s.on_consistency, queue_size=1000)
+    rospy.Subscriber(dc.NODE + "/error_bounds", ErrorBound, s.on_guarded, queue_size=1000)
+    rospy.Subscriber(dc.SIM + "/ground_truth/bump", PoseStamped, s.on_bump)
+    fiducials_ct = rospy.wait_for_message(dc.SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
+    landmark = rospy.wait_for_message(dc.SIM + "/ground_truth/landmark_ct", PointStamped, timeout=30).point
+    change = np.array(rospy.get_param(dc.SIM + "/bump/relation_change"))
+    bump_time = rospy.get_param(dc.SIM + "/bump/time")
 
     pivot_result = ds.calibrate_pivot(s)
     collected, fre_result = ds.register_ct(s, fiducials_ct)
 
     print("== 3. consistency check '%s': capture the relation patient_ref -> patient_ref2" % CHECK, flush=True)
     for name in ("capture_relation", "verify_point", "lookup"):
-        rospy.wait_for_service(ds.NODE + "/" + name, timeout=30)
-    cap = rospy.ServiceProxy(ds.NODE + "/capture_relation", CaptureRelation)(name=CHECK, duration=2.0)
+        rospy.wait_for_service(dc.NODE + "/" + name, timeout=30)
+    cap = rospy.ServiceProxy(dc.NODE + "/capture_relation", CaptureRelation)(name=CHECK, duration=2.0)
     if not cap.success:
-        ds.fail("capture_relation: " + cap.message)
+        dc.fail("capture_relation: " + cap.message)
     print("   " + cap.message, flush=True)
-    live = rospy.ServiceProxy(ds.NODE + "/lookup", LookupPose)(target_frame="patient_ref", source_frame="patient_ref2")
+    live = rospy.ServiceProxy(dc.NODE + "/lookup", LookupPose)(target_frame="patient_ref", source_frame="patient_ref2")
     if not live.success:
-        ds.fail("lookup patient_ref <- patient_ref2: " + live.message)
+        dc.fail("lookup patient_ref <- patient_ref2: " + live.message)
     # The check's covariance (consistency_check.h): C = C_live + C_expected, independent estimates.
     C = cf.covariance36(live.covariance) + cf.covariance36(cap.covariance)
 
@@ -149,12 +151,14 @@ def main():
 
 def summary(s, C, change, pivot_result, fre_result, collected, before, after, landmark):
     if s.bump_stamp is None:
-        ds.fail("no bump was announced on %s/ground_truth/bump" % ds.SIM)
+        dc.fail("no bump was announced on %s/ground_truth/bump" % dc.SIM)
     tb = s.bump_stamp
     checks_before = [c for c in s.checks if c[0] < tb]
     checks_after = [c for c in s.checks if c[0] >= tb]
     alarm = next((c for c in checks_after if c[1] == "INCONSISTENT"), None)
     watch_alarm = next((g for g in s.guarded if g[0] >= tb and g[2] == "INCONSISTENT"), None)
+    false_alarms = sum(1 for c in checks_before if c[1] == "INCONSISTENT")
+    watch_false_alarms = sum(1 for g in s.guarded if g[0] < tb and g[2] == "INCONSISTENT")
     threshold = s.checks[0][3] if s.checks else float("nan")
     # The bump's size in the check's convention, and the smallest change of the same shape the check detects.
     dt, dth = np.linalg.norm(change[:3]), np.linalg.norm(change[3:])
@@ -169,8 +173,8 @@ def summary(s, C, change, pivot_result, fre_result, collected, before, after, la
     def frac_inside(xs):
         return "%.1f %% of %d samples" % (100.0 * sum(1 for x in xs if x[1] <= x[2]) / max(len(xs), 1), len(xs))
 
-    shift = landmark_shift(rospy.get_param(ds.SIM + "/bump/displacement"), (landmark.x, landmark.y, landmark.z),
-                           rospy.get_param(ds.SIM + "/T_patient_ref_ct"))
+    shift = landmark_shift(rospy.get_param(dc.SIM + "/bump/displacement"), (landmark.x, landmark.y, landmark.z),
+                           rospy.get_param(dc.SIM + "/T_patient_ref_ct"))
     rows = [
         ("pivot residual (RMS tip distance)", "%.3f mm" % (1e3 * pivot_result.residual_rms)),
         ("FRE (RMS over %d fiducials)" % len(collected), "%.3f mm" % (1e3 * fre_result.fre_rms)),
@@ -187,8 +191,10 @@ def summary(s, C, change, pivot_result, fre_result, collected, before, after, la
         ("check: bump -> first INCONSISTENT", "%.3f s" % (alarm[0] - tb) if alarm else "NOT CAUGHT"),
         ("guarded watch: bump -> INCONSISTENT", "%.3f s" % (watch_alarm[0] - tb) if watch_alarm else "never"),
         ("check INCONSISTENT before / after", "%d of %d / %d of %d messages" % (
-            sum(1 for c in checks_before if c[1] == "INCONSISTENT"), len(checks_before),
+            false_alarms, len(checks_before),
             sum(1 for c in checks_after if c[1] == "INCONSISTENT"), len(checks_after))),
+        ("guarded watch INCONSISTENT before", "%d of %d messages" % (
+            watch_false_alarms, sum(1 for g in s.guarded if g[0] < tb))),
         ("verify before: distance / bound", "%.3f / %.3f mm (predicted RMS %.3f): %s" % (
             1e3 * before.distance, 1e3 * before.bound, 1e3 * before.predicted_rms,
             "consistent" if before.consistent else "NOT consistent")),
@@ -199,18 +205,18 @@ def summary(s, C, change, pivot_result, fre_result, collected, before, after, la
         ("unguarded: true error inside bound", "before the bump %s; after %s" % (
             frac_inside(inside_before), frac_inside(inside_after))),
     ]
-    print("== summary", flush=True)
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print("  %-*s  %s" % (width, k, v), flush=True)
+    dc.print_table(rows)
     events = [(tb - s.t0, "bump (ground truth)", "black")]
     if alarm:
         events.append((alarm[0] - s.t0, "check INCONSISTENT (%.0f ms later)" % (1e3 * (alarm[0] - tb)), "tab:red"))
     ds.write_plot(s.samples, os.path.join(s.args.out, "demo_bump_tip_error.png"),
                   title="surgnav demo SCENARIO=bump: pointer tip in CT without the guard", events=events,
-                  shaded=inconsistent_spans(s.guarded, s.t0))
+                  shaded=inconsistent_spans(s.guarded, s.t0), legend="upper left")
+    if false_alarms or watch_false_alarms:
+        dc.fail("an alarm fired before the bump (check %d, guarded watch %d messages)" % (
+            false_alarms, watch_false_alarms))
     if alarm is None or watch_alarm is None:
-        ds.fail("the bump was not caught (check %s, guarded watch %s)" % (
+        dc.fail("the bump was not caught (check %s, guarded watch %s)" % (
             "INCONSISTENT" if alarm else "never INCONSISTENT", "INCONSISTENT" if watch_alarm else "never INCONSISTENT"))
     print("DEMO OK", flush=True)
     return 0
@@ -232,7 +238,4 @@ def inconsistent_spans(guarded, t0):
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except Exception as e:  # a demo failure is reported, never a traceback alone
-        ds.fail(str(e))
+    dc.run(main)

@@ -21,10 +21,14 @@ import rospy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 
-from surgnav.msg import ErrorBound
+# The sibling module demo_common: from the source directory also when run through a catkin relay script (whose own
+# directory holds relays, not the modules).
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
+import demo_common as dc  # noqa: E402
+from surgnav.msg import ErrorBound  # noqa: E402
 
-NODE = "/surgnav"
-SIM = "/surgnav_sim_tracker"
+NODE = dc.NODE
+SIM = dc.SIM
 # watch name -> the simulator's ground-truth topic of the same point
 WATCHES = {
     "us_point_in_tracker": SIM + "/ground_truth/us_image_point",
@@ -112,15 +116,6 @@ class Session:
                                                         "" if err <= msg.bound else " (outside)"), flush=True)
 
 
-def fail(msg):
-    print("DEMO FAILED: " + msg, flush=True)
-    sys.exit(1)
-
-
-def rms(values):
-    return math.sqrt(sum(v * v for v in values) / len(values)) if values else float("nan")
-
-
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default="build/demo")
@@ -137,7 +132,7 @@ def main():
     deadline = rospy.get_time() + 30
     while not rospy.has_param(SIM + "/robot/image_point"):
         if rospy.get_time() > deadline:
-            fail("the simulator did not set up the robot (no %s/robot/image_point)" % SIM)
+            dc.fail("the simulator did not set up the robot (no %s/robot/image_point)" % SIM)
         rospy.sleep(0.1)
     base = rospy.get_param(SIM + "/robot/base_error")
     image = rospy.get_param(SIM + "/robot/image_error")
@@ -151,7 +146,7 @@ def main():
         print("   %s origin error: (%s) mm" % (f[0], ", ".join("%.3f" % (1e3 * float(v)) for v in f[1:4])))
 
     if not s.first_valid.wait(30):
-        fail("no valid ErrorBound from the node within 30 s")
+        dc.fail("no valid ErrorBound from the node within 30 s")
     print("== robot sweep: the ultrasound image point, 4 cm deep (%.0f s)" % args.duration, flush=True)
     s.recording = True
     start = rospy.get_time()
@@ -161,7 +156,7 @@ def main():
     rospy.sleep(0.5)  # the last messages in flight
     s.recording = False
 
-    rows, ok, problems = [], True, []
+    rows, problems = [], []
     for name, w in s.watches.items():
         with s.lock:
             # Ground truth of the window, leaving out its last 0.2 s (their ErrorBounds may still be in flight).
@@ -174,8 +169,8 @@ def main():
         invalid = sum(w.invalid.values())
         rows += [
             ("%s" % name, ""),
-            ("  predicted error (RMS of rms)", "%.3f mm" % (1e3 * rms([x[3] for x in samples]))),
-            ("  actual error (RMS)", "%.3f mm" % (1e3 * rms([x[1] for x in samples]))),
+            ("  predicted error (RMS of rms)", "%.3f mm" % (1e3 * dc.rms([x[3] for x in samples]))),
+            ("  actual error (RMS)", "%.3f mm" % (1e3 * dc.rms([x[1] for x in samples]))),
             ("  actual error (max)", "%.3f mm" % (1e3 * max([x[1] for x in samples], default=float("nan")))),
             ("  95 % bound (mean)", "%.3f mm" % (1e3 * sum(x[2] for x in samples) / n if n else float("nan"))),
             ("  true error inside 95 % bound", "%.1f %% of %d samples" % (100 * inside, n)),
@@ -195,24 +190,17 @@ def main():
         problems.append("no /diagnostics of chain arm")
     elif c.get("rejected") != "0" or c.get("lost (joint absent or NaN)") != "0":
         problems.append("joint states lost or rejected (last problem: %s)" % c.get("last problem", ""))
-    print("== summary", flush=True)
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print("  %-*s  %s" % (width, k, v), flush=True)
+    dc.print_table(rows)
     write_plot(s.watches, os.path.join(args.out, "demo_robot_error.png"))
     if problems:
-        fail("; ".join(problems))
+        dc.fail("; ".join(problems))
     print("DEMO OK", flush=True)
     return 0
 
 
 def write_plot(watches, path):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("(python3-matplotlib missing: no plot)")
+    plt = dc.pyplot()
+    if plt is None:
         return
     fig, axes = plt.subplots(len(watches), 1, figsize=(9, 3.2 * len(watches)), sharex=True)
     for ax, (name, w) in zip(axes, watches.items()):
@@ -227,13 +215,8 @@ def write_plot(watches, path):
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right")
     axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    print("plot: " + path, flush=True)
+    dc.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except Exception as e:  # a demo failure is reported, never a traceback alone
-        fail(str(e))
+    dc.run(main)

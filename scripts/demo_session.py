@@ -20,11 +20,15 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PointStamped, PoseArray
 from std_msgs.msg import String
 
-from surgnav.msg import ErrorBound
-from surgnav.srv import CalibratePivot, CalibratePivotRequest, CollectPoint, RegisterPoints
+# The sibling module demo_common: from the source directory also when run through a catkin relay script (whose own
+# directory holds relays, not the modules).
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
+import demo_common as dc  # noqa: E402
+from surgnav.msg import ErrorBound  # noqa: E402
+from surgnav.srv import CalibratePivot, CalibratePivotRequest, CollectPoint, RegisterPoints  # noqa: E402
 
-NODE = "/surgnav"
-SIM = "/surgnav_sim_tracker"
+NODE = dc.NODE
+SIM = dc.SIM
 
 
 class Session:
@@ -111,11 +115,6 @@ class Session:
             return self.phase
 
 
-def fail(msg):
-    print("DEMO FAILED: " + msg, flush=True)
-    sys.exit(1)
-
-
 def subscribe(s):
     """The subscriptions of a session: phase, true tip, ErrorBound, diagnostics."""
     rospy.Subscriber(SIM + "/phase", String, s.on_phase)
@@ -132,12 +131,12 @@ def calibrate_pivot(s):
     s.wait_phase(lambda p: p == "pivot", 60)
     r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.START)
     if not r.success:
-        fail("calibrate_pivot START: " + r.message)
+        dc.fail("calibrate_pivot START: " + r.message)
     s.wait_phase(lambda p: p not in ("pivot", "start"), 60)
     r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.STOP_AND_SOLVE,
               reject_outliers=True, store=True)
     if not r.success:
-        fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
+        dc.fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
     print("   " + r.message, flush=True)
     return r
 
@@ -155,7 +154,7 @@ def register_ct(s, fiducials_ct):
         s.wait_phase(lambda p, k=k: p == "fiducial %d" % k, 30)
         r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=1.5, max_motion=2e-3, timeout=2.8)
         if not r.success:
-            fail("collect_point for fiducial %d: %s" % (k, r.message))
+            dc.fail("collect_point for fiducial %d: %s" % (k, r.message))
         collected.append(r.point.point)
         print("   fiducial %d: (%.2f, %.2f, %.2f) mm in patient_ref, %d samples, rms %.2f mm" % (
             k, 1e3 * r.point.point.x, 1e3 * r.point.point.y, 1e3 * r.point.point.z, r.samples, 1e3 * r.rms), flush=True)
@@ -164,7 +163,7 @@ def register_ct(s, fiducials_ct):
     r = register(fixed_frame="patient_ref", moving_frame="ct", fixed_points=collected, moving_points=moving,
                  fle_rms=0.0, targets=[centroid], store=True)
     if not r.success:
-        fail("register_points: " + r.message)
+        dc.fail("register_points: " + r.message)
     print("   " + r.message, flush=True)
     print("   predicted TRE at the fiducial centroid: %.2f mm RMS" % (1e3 * r.tre_rms[0]), flush=True)
     return collected, r
@@ -195,7 +194,7 @@ def main():
     # 4. Summary.
     n = len(s.samples)
     if n < 100:
-        fail("only %d navigation samples matched with the ground truth" % n)
+        dc.fail("only %d navigation samples matched with the ground truth" % n)
     inside = sum(1 for x in s.samples if x[1] <= x[2]) / n
     true_rms = math.sqrt(sum(x[1] ** 2 for x in s.samples) / n)
     pred_rms = math.sqrt(sum(x[3] ** 2 for x in s.samples) / n)
@@ -215,27 +214,20 @@ def main():
         ("tracking-loss episodes", "%d" % s.loss_episodes),
         ("pointer messages received / rejected", "%s / %d" % (diag.get("received", "?"), rejected)),
     ]
-    print("== summary", flush=True)
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print("  %-*s  %s" % (width, k, v), flush=True)
+    dc.print_table(rows)
     write_plot(s.samples, os.path.join(args.out, "demo_tip_error.png"))
     if inside < 0.5:
-        fail("the true error left the 95 %% bound in %.0f %% of samples: the error model is not credible" %
+        dc.fail("the true error left the 95 %% bound in %.0f %% of samples: the error model is not credible" %
              (100 * (1 - inside)))
     print("DEMO OK", flush=True)
     return 0
 
 
-def write_plot(samples, path, title="surgnav demo: pointer tip in CT", events=(), shaded=()):
+def write_plot(samples, path, title="surgnav demo: pointer tip in CT", events=(), shaded=(), legend="upper right"):
     """The tip-error plot: true error, 95 % bound and predicted RMS over navigation time (s, mm). events: (t, label,
-    colour) vertical lines; shaded: (t0, t1, label) spans."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("(python3-matplotlib missing: no plot)")
+    colour) vertical lines; shaded: (t0, t1, label) spans; legend: its matplotlib location."""
+    plt = dc.pyplot()
+    if plt is None:
         return
     # Break the lines where tracking was lost (no valid sample for more than 0.1 s).
     rows = []
@@ -256,14 +248,9 @@ def write_plot(samples, path, title="surgnav demo: pointer tip in CT", events=()
         ax.axvline(t_event, color=colour, lw=1.2, ls=":", label=label)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    print("plot: " + path, flush=True)
+    ax.legend(loc=legend)
+    dc.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except Exception as e:  # a demo failure is reported, never a traceback alone
-        fail(str(e))
+    dc.run(main)
