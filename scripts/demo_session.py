@@ -20,16 +20,23 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PointStamped, PoseArray
 from std_msgs.msg import String
 
-from surgnav.msg import ErrorBound
-from surgnav.srv import CalibratePivot, CalibratePivotRequest, CollectPoint, RegisterPoints
+# The sibling module demo_common: from the source directory also when run through a catkin relay script (whose own
+# directory holds relays, not the modules).
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
+import demo_common as dc  # noqa: E402
+from surgnav.msg import ErrorBound  # noqa: E402
+from surgnav.srv import CalibratePivot, CalibratePivotRequest, CollectPoint, RegisterPoints  # noqa: E402
 
-NODE = "/surgnav"
-SIM = "/surgnav_sim_tracker"
+NODE = dc.NODE
+SIM = dc.SIM
 
 
 class Session:
-    def __init__(self, args):
+    """The simulator's phase, the true tip in CT, and the navigation samples of one watch."""
+
+    def __init__(self, args, watch="pointer_tip_in_ct"):
         self.args = args
+        self.watch = watch
         self.lock = threading.Lock()
         self.phase = ""
         self.phase_event = threading.Condition(self.lock)
@@ -66,7 +73,7 @@ class Session:
                 self.diagnostics[s.name[9:]] = {kv.key: kv.value for kv in s.values}
 
     def on_bound(self, msg):
-        if msg.name != "pointer_tip_in_ct" or not self.navigating:
+        if msg.name != self.watch or not self.navigating:
             return
         with self.lock:
             if self.valid_prev is True and not msg.valid:
@@ -88,9 +95,13 @@ class Session:
         if t - self.last_print >= 0.5:
             self.last_print = t
             print("  t=%5.1f s  tip in ct (%7.2f %7.2f %7.2f) mm   95%% bound %5.2f mm   predicted rms %5.2f mm   "
-                  "true error %5.2f mm %s" % (t - self.t0, 1e3 * msg.point.x, 1e3 * msg.point.y, 1e3 * msg.point.z,
-                                              1e3 * msg.bound, 1e3 * msg.rms, 1e3 * err,
-                                              "" if err <= msg.bound else "(outside)"), flush=True)
+                  "true error %5.2f mm %s%s" % (t - self.t0, 1e3 * msg.point.x, 1e3 * msg.point.y, 1e3 * msg.point.z,
+                                                1e3 * msg.bound, 1e3 * msg.rms, 1e3 * err,
+                                                "" if err <= msg.bound else "(outside)", self.line_suffix()), flush=True)
+
+    def line_suffix(self):
+        """More state for the navigation lines (none here)."""
+        return ""
 
     # ---- sequencing
     def wait_phase(self, predicate, timeout):
@@ -104,9 +115,58 @@ class Session:
             return self.phase
 
 
-def fail(msg):
-    print("DEMO FAILED: " + msg, flush=True)
-    sys.exit(1)
+def subscribe(s):
+    """The subscriptions of a session: phase, true tip, ErrorBound, diagnostics."""
+    rospy.Subscriber(SIM + "/phase", String, s.on_phase)
+    rospy.Subscriber(SIM + "/ground_truth/pointer_tip_in_ct", PointStamped, s.on_truth, queue_size=1000)
+    rospy.Subscriber(NODE + "/error_bounds", ErrorBound, s.on_bound, queue_size=1000)
+    rospy.Subscriber("/diagnostics", DiagnosticArray, s.on_diagnostics)
+
+
+def calibrate_pivot(s):
+    """Step 1: the live pivot calibration of the pointer (stored). Returns the CalibratePivot response."""
+    rospy.wait_for_service(NODE + "/calibrate_pivot", timeout=30)
+    pivot = rospy.ServiceProxy(NODE + "/calibrate_pivot", CalibratePivot)
+    print("== 1. pivot calibration: waiting for the pointer to pivot in the divot", flush=True)
+    s.wait_phase(lambda p: p == "pivot", 60)
+    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.START)
+    if not r.success:
+        dc.fail("calibrate_pivot START: " + r.message)
+    s.wait_phase(lambda p: p not in ("pivot", "start"), 60)
+    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.STOP_AND_SOLVE,
+              reject_outliers=True, store=True)
+    if not r.success:
+        dc.fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
+    print("   " + r.message, flush=True)
+    return r
+
+
+def register_ct(s, fiducials_ct):
+    """Step 2: each CT fiducial collected with the pointer, then CT registered to the patient reference (stored).
+    Returns (the collected points, the RegisterPoints response)."""
+    for name in ("collect_point", "register_points"):
+        rospy.wait_for_service(NODE + "/" + name, timeout=30)
+    collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
+    register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
+    print("== 2. registration: collecting %d fiducials with the pointer" % len(fiducials_ct.poses), flush=True)
+    collected = []
+    for k in range(len(fiducials_ct.poses)):
+        s.wait_phase(lambda p, k=k: p == "fiducial %d" % k, 30)
+        r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=1.5, max_motion=2e-3, timeout=2.8)
+        if not r.success:
+            dc.fail("collect_point for fiducial %d: %s" % (k, r.message))
+        collected.append(r.point.point)
+        print("   fiducial %d: (%.2f, %.2f, %.2f) mm in patient_ref, %d samples, rms %.2f mm" % (
+            k, 1e3 * r.point.point.x, 1e3 * r.point.point.y, 1e3 * r.point.point.z, r.samples, 1e3 * r.rms), flush=True)
+    moving = [Point(p.position.x, p.position.y, p.position.z) for p in fiducials_ct.poses]
+    centroid = Point(*[sum(getattr(p, a) for p in moving) / len(moving) for a in "xyz"])
+    r = register(fixed_frame="patient_ref", moving_frame="ct", fixed_points=collected, moving_points=moving,
+                 fle_rms=0.0, targets=[centroid], store=True)
+    if not r.success:
+        dc.fail("register_points: " + r.message)
+    print("   " + r.message, flush=True)
+    print("   predicted TRE at the fiducial centroid: %.2f mm RMS" % (1e3 * r.tre_rms[0]), flush=True)
+    return collected, r
 
 
 def main():
@@ -117,51 +177,10 @@ def main():
     os.makedirs(args.out, exist_ok=True)
     rospy.init_node("surgnav_demo", disable_signals=True)
     s = Session(args)
-    rospy.Subscriber(SIM + "/phase", String, s.on_phase)
-    rospy.Subscriber(SIM + "/ground_truth/pointer_tip_in_ct", PointStamped, s.on_truth, queue_size=1000)
-    rospy.Subscriber(NODE + "/error_bounds", ErrorBound, s.on_bound, queue_size=1000)
-    rospy.Subscriber("/diagnostics", DiagnosticArray, s.on_diagnostics)
-    for name in ("calibrate_pivot", "collect_point", "register_points"):
-        rospy.wait_for_service(NODE + "/" + name, timeout=30)
-    pivot = rospy.ServiceProxy(NODE + "/calibrate_pivot", CalibratePivot)
-    collect = rospy.ServiceProxy(NODE + "/collect_point", CollectPoint)
-    register = rospy.ServiceProxy(NODE + "/register_points", RegisterPoints)
+    subscribe(s)
     fiducials_ct = rospy.wait_for_message(SIM + "/ground_truth/fiducials_ct", PoseArray, timeout=30)
-
-    # 1. Pivot calibration from the live stream.
-    print("== 1. pivot calibration: waiting for the pointer to pivot in the divot", flush=True)
-    s.wait_phase(lambda p: p == "pivot", 60)
-    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.START)
-    if not r.success:
-        fail("calibrate_pivot START: " + r.message)
-    s.wait_phase(lambda p: p not in ("pivot", "start"), 60)
-    r = pivot(tool_frame="pointer", tip_frame="pointer_tip", action=CalibratePivotRequest.STOP_AND_SOLVE,
-              reject_outliers=True, store=True)
-    if not r.success:
-        fail("calibrate_pivot STOP_AND_SOLVE: " + r.message)
-    pivot_result = r
-    print("   " + r.message, flush=True)
-
-    # 2. Fiducials collected with the pointer, then registration of CT to the patient reference.
-    print("== 2. registration: collecting %d fiducials with the pointer" % len(fiducials_ct.poses), flush=True)
-    collected, fre_result = [], None
-    for k in range(len(fiducials_ct.poses)):
-        s.wait_phase(lambda p, k=k: p == "fiducial %d" % k, 30)
-        r = collect(tip_frame="pointer_tip", reference_frame="patient_ref", duration=1.5, max_motion=2e-3, timeout=2.8)
-        if not r.success:
-            fail("collect_point for fiducial %d: %s" % (k, r.message))
-        collected.append(r.point.point)
-        print("   fiducial %d: (%.2f, %.2f, %.2f) mm in patient_ref, %d samples, rms %.2f mm" % (
-            k, 1e3 * r.point.point.x, 1e3 * r.point.point.y, 1e3 * r.point.point.z, r.samples, 1e3 * r.rms), flush=True)
-    moving = [Point(p.position.x, p.position.y, p.position.z) for p in fiducials_ct.poses]
-    centroid = Point(*[sum(getattr(p, a) for p in moving) / len(moving) for a in "xyz"])
-    r = register(fixed_frame="patient_ref", moving_frame="ct", fixed_points=collected, moving_points=moving,
-                 fle_rms=0.0, targets=[centroid], store=True)
-    if not r.success:
-        fail("register_points: " + r.message)
-    fre_result = r
-    print("   " + r.message, flush=True)
-    print("   predicted TRE at the fiducial centroid: %.2f mm RMS" % (1e3 * r.tre_rms[0]), flush=True)
+    pivot_result = calibrate_pivot(s)
+    collected, fre_result = register_ct(s, fiducials_ct)
 
     # 3. Navigation.
     print("== 3. navigation: pointer tip in CT (%.0f s)" % args.navigate, flush=True)
@@ -175,7 +194,7 @@ def main():
     # 4. Summary.
     n = len(s.samples)
     if n < 100:
-        fail("only %d navigation samples matched with the ground truth" % n)
+        dc.fail("only %d navigation samples matched with the ground truth" % n)
     inside = sum(1 for x in s.samples if x[1] <= x[2]) / n
     true_rms = math.sqrt(sum(x[1] ** 2 for x in s.samples) / n)
     pred_rms = math.sqrt(sum(x[3] ** 2 for x in s.samples) / n)
@@ -195,25 +214,20 @@ def main():
         ("tracking-loss episodes", "%d" % s.loss_episodes),
         ("pointer messages received / rejected", "%s / %d" % (diag.get("received", "?"), rejected)),
     ]
-    print("== summary", flush=True)
-    width = max(len(r[0]) for r in rows)
-    for k, v in rows:
-        print("  %-*s  %s" % (width, k, v), flush=True)
+    dc.print_table(rows)
     write_plot(s.samples, os.path.join(args.out, "demo_tip_error.png"))
     if inside < 0.5:
-        fail("the true error left the 95 %% bound in %.0f %% of samples: the error model is not credible" %
+        dc.fail("the true error left the 95 %% bound in %.0f %% of samples: the error model is not credible" %
              (100 * (1 - inside)))
     print("DEMO OK", flush=True)
     return 0
 
 
-def write_plot(samples, path):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("(python3-matplotlib missing: no plot)")
+def write_plot(samples, path, title="surgnav demo: pointer tip in CT", events=(), shaded=(), legend="upper right"):
+    """The tip-error plot: true error, 95 % bound and predicted RMS over navigation time (s, mm). events: (t, label,
+    colour) vertical lines; shaded: (t0, t1, label) spans; legend: its matplotlib location."""
+    plt = dc.pyplot()
+    if plt is None:
         return
     # Break the lines where tracking was lost (no valid sample for more than 0.1 s).
     rows = []
@@ -228,16 +242,15 @@ def write_plot(samples, path):
     ax.plot(t, [1e3 * x[3] for x in rows], lw=1.0, ls="--", label="predicted RMS error")
     ax.set_xlabel("navigation time (s)")
     ax.set_ylabel("mm")
-    ax.set_title("surgnav demo: pointer tip in CT")
+    for i, (t0, t1, label) in enumerate(shaded):
+        ax.axvspan(t0, t1, color="tab:red", alpha=0.12, lw=0, label=label if i == 0 else None)
+    for t_event, label, colour in events:
+        ax.axvline(t_event, color=colour, lw=1.2, ls=":", label=label)
+    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    print("plot: " + path, flush=True)
+    ax.legend(loc=legend)
+    dc.save_figure(fig, path)
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except Exception as e:  # a demo failure is reported, never a traceback alone
-        fail(str(e))
+    dc.run(main)
