@@ -204,6 +204,8 @@ if(benchmark_FOUND)
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
     add_dependencies(surgnav_benchmarks ${name})
   endforeach()
+  # The ROS benchmarks (scripts/run_bench.sh, run_load_bench.sh) run the node itself.
+  add_dependencies(surgnav_benchmarks surgnav_node)
 endif()
 
 # ---------------------------------------------------------------------------------------------------

@@ -2,6 +2,7 @@
 #   make test   install what is missing, build (warnings are errors when CI=true), run every gtest and rostest
 #   make demo   the same set-up, then the main job (make demo igtl=true: also serve 3D Slicer, doc/slicer.md)
 #   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
+#   make soak   10 minutes of the load benchmark's load on surgnav_node: RSS and CPU over time (not in CI)
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
 export PATH := /usr/bin:/bin:$(PATH)
@@ -12,7 +13,7 @@ JOBS ?= 2
 # CI-style `make test` does not change a compile flag and rebuild everything (the configure step is idempotent).
 WERROR_FLAG := $(if $(filter true,$(CI)),-DSURGNAV_WERROR=ON,)
 
-.PHONY: test demo bench real-data deps configure build clean
+.PHONY: test demo bench soak real-data deps configure build clean
 
 deps:
 	@bash scripts/install_deps.sh
@@ -42,6 +43,11 @@ real-data: build
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
 	@bash scripts/run_bench.sh $(BUILD_DIR) $(DEVEL_DIR)
+
+# LOAD_DURATION=<s> changes the 600 s.
+soak: configure
+	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
+	@bash scripts/run_load_bench.sh --soak $(BUILD_DIR) $(DEVEL_DIR)
 
 clean:
 	rm -rf $(BUILD_DIR) $(DEVEL_DIR) $(BUILD_DIR)-configure.log

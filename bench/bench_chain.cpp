@@ -18,16 +18,6 @@ using namespace surgnav::bench;
 
 namespace {
 
-// The tracked bodies (m, rad), about 1.5 m from the camera; the static edges are in bench_scene.h.
-const Pose kTrackerPatientRef{matrixFromRpy(0.1, -0.2, 0.3), Vec3(0.05, -0.02, -1.50)};
-const Pose kTrackerPointer{matrixFromRpy(-0.4, 0.2, 1.0), Vec3(0.12, 0.04, -1.45)};
-
-Mat6 trackerCovariance() {
-  Vec6 s;
-  s << 2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 5e-4;  // m, rad
-  return s.cwiseAbs2().asDiagonal();
-}
-
 void ours(benchmark::State& state) {
   const UncertainTransform T_tracker_ref =
       UncertainTransform::fromMessage(kTrackerPatientRef.R, kTrackerPatientRef.t, trackerCovariance());

@@ -1,5 +1,5 @@
-// The navigation scene shared by the tf2 comparisons (bench_chain, bench_frame_graph): poses (m, rad) of
-// the static edges and the conversion to the TransformStamped that tf2::BufferCore takes.
+// The navigation scene shared by the tf2 comparisons (bench_chain, bench_frame_graph, profile_core): poses (m, rad)
+// of the edges and the conversion to the TransformStamped that tf2::BufferCore takes.
 #pragma once
 
 #include <string>
@@ -18,6 +18,15 @@ struct Pose {
 // A CT registration and a 0.15 m tip offset.
 inline const Pose kPatientRefCt{matrixFromRpy(0.02, 0.01, -0.03), Vec3(-0.10, 0.08, 0.02)};
 inline const Pose kPointerTip{Mat3::Identity(), Vec3(0.0, 0.0, -0.15)};
+
+// The tracked bodies of bench_chain (m, rad), about 1.5 m from the camera, and their covariance.
+inline const Pose kTrackerPatientRef{matrixFromRpy(0.1, -0.2, 0.3), Vec3(0.05, -0.02, -1.50)};
+inline const Pose kTrackerPointer{matrixFromRpy(-0.4, 0.2, 1.0), Vec3(0.12, 0.04, -1.45)};
+inline Mat6 trackerCovariance() {
+  Vec6 s;
+  s << 2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 5e-4;  // m, rad
+  return s.cwiseAbs2().asDiagonal();
+}
 
 inline geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
                                              double stamp) {

@@ -3,7 +3,8 @@
 # comparison (lower is better). Benchmarks are registered in pairs "<name>/ours" and "<name>/peer"; both run
 # in the same process and the ratio uses the median real time of the repetitions.
 # For the ROS service benchmark a ROS master is started on a free port with surgnav_node (default scene)
-# and the echo service beside it; all of them are stopped on exit.
+# and the echo service beside it; all of them are stopped on exit. Then the node-level load benchmark
+# (scripts/run_load_bench.sh: latency against a relay, CPU against a tf2 listener; LOAD_DURATION=0 skips it).
 set -uo pipefail
 build_dir=$(realpath -m "${1:-build}")
 devel_dir=$(realpath -m "${2:-$build_dir/devel}")
@@ -35,5 +36,12 @@ for bin in "$build_dir"/bench/bench_*; do
     > "$out/$name.txt" 2>&1 || { cat "$out/$name.txt"; status=1; continue; }
   grep -E "_median|p50|/ours|/peer" "$out/$name.txt" | grep -vE "_mean|_stddev|_cv" || true
 done
+# The node-level load benchmark (scripts/run_load_bench.sh, its own master): LOAD_DURATION s per run (default 60;
+# 0 skips it). The service benchmark's master and node are stopped first, so that they do not share the cores.
+if [ "${LOAD_DURATION:-60}" != 0 ]; then
+  cleanup
+  pids=()
+  bash "$(dirname "$0")/run_load_bench.sh" "$build_dir" "$devel_dir" || status=1
+fi
 /usr/bin/python3 "$(dirname "$0")/bench_ratios.py" "$out"/*.json || status=1
 exit $status

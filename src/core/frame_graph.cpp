@@ -371,7 +371,8 @@ InsertResult FrameGraph::admitStamp(Stamp stamp) {
   return InsertResult::Inserted;
 }
 
-InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sample, bool check_covariance) {
+InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sample, bool check_covariance,
+                                      bool validated) {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId c = findFrameLocked(body);
   if (c == kNoFrame) throw UnknownFrameError("tracked sample for unknown frame '" + body + "'");
@@ -383,7 +384,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
   if (sample.valid) {
     if (!check_covariance) {
       sample.covariance = b.config().default_covariance;
-    } else if (!b.covarianceAlreadyChecked(sample.covariance)) {
+    } else if (!validated && !b.covarianceAlreadyChecked(sample.covariance)) {
       try {
         checkCovariance(sample.covariance, "covariance");
       } catch (const InvalidInputError& e) {
@@ -406,7 +407,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
 }
 
 InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, const Mat3& R, const Vec3& t,
-                                          const std::optional<Mat6>& covariance) {
+                                          const std::optional<Mat6>& covariance, bool covariance_validated) {
   checkStamp(stamp, body);
   if (!R.allFinite() || !t.allFinite()) {
     markMissing(body, stamp);
@@ -428,11 +429,11 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
   s.q = Quat(R).normalized();
   s.t = t;
   if (covariance) s.covariance = *covariance;
-  return insertSample(body, s, covariance.has_value());
+  return insertSample(body, s, covariance.has_value(), covariance_validated);
 }
 
 InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, const Quat& q, const Vec3& t,
-                                          const std::optional<Mat6>& covariance) {
+                                          const std::optional<Mat6>& covariance, bool covariance_validated) {
   checkStamp(stamp, body);
   if (!q.coeffs().allFinite() || !t.allFinite()) {
     markMissing(body, stamp);
@@ -455,7 +456,7 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
   s.R = s.q.toRotationMatrix();
   s.t = t;
   if (covariance) s.covariance = *covariance;
-  return insertSample(body, s, covariance.has_value());
+  return insertSample(body, s, covariance.has_value(), covariance_validated);
 }
 
 InsertResult FrameGraph::markMissing(const std::string& body, Stamp stamp) {

@@ -41,7 +41,17 @@ TrackedBody::TrackedBody(const TrackedBodyConfig& config) : config_(config) {
   const BodyErrorModelConfig& m = config_.error_model;
   if (m.type == BodyErrorModelType::Markers) {
     isotropic_ = isIsotropicFle(m.marker_covariances);
-    if (isotropic_) marker_model_ = markerBodyErrorModel(m.markers, m.marker_covariances, Mat3::Identity(), m.fit);
+    if (isotropic_) {
+      marker_model_ = markerBodyErrorModel(m.markers, m.marker_covariances, Mat3::Identity(), m.fit);
+      // Checked once here instead of once per sample (the graph checks a covariance it is not told is valid).
+      try {
+        checkCovariance(marker_model_.covariance, "marker model covariance");
+        marker_model_validated_ = true;
+        marker_model_max_abs_ = marker_model_.covariance.cwiseAbs().maxCoeff();
+      } catch (const InvalidInputError&) {
+        marker_model_validated_ = false;  // every sample is checked (and refused) by the graph, as before
+      }
+    }
   }
 }
 
@@ -60,11 +70,21 @@ double TrackedBody::fleScale() const {
 }
 
 std::optional<Mat6> TrackedBody::modelCovariance(const Mat3& R) const {
+  bool validated = false;
+  return modelCovariance(R, validated);
+}
+
+std::optional<Mat6> TrackedBody::modelCovariance(const Mat3& R, bool& validated) const {
+  validated = false;
   const BodyErrorModelConfig& m = config_.error_model;
   if (m.type != BodyErrorModelType::Markers) return std::nullopt;
   // Both fits' covariances are linear in the marker covariances, so a larger FLE scales them.
   const double scale = fleScale();
-  if (isotropic_) return toMessageCovariance(R, scale * marker_model_.covariance);
+  if (isotropic_) {
+    // A rotation preserves symmetry and eigenvalues and a positive factor their signs: valid unless it overflows.
+    validated = marker_model_validated_ && std::isfinite(scale) && scale * marker_model_max_abs_ < 1e300;
+    return toMessageCovariance(R, scale * marker_model_.covariance);
+  }
   return toMessageCovariance(R, scale * markerBodyErrorModel(m.markers, m.marker_covariances, R, m.fit).covariance);
 }
 
@@ -129,6 +149,7 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     const Quat q = quaternionFromXyzw(msg.q_xyzw[0], msg.q_xyzw[1], msg.q_xyzw[2], msg.q_xyzw[3]).normalized();
     const Mat3 R = q.toRotationMatrix();
     std::optional<Mat6> cov;
+    bool cov_validated = false;
     if (config_.error_model.type == BodyErrorModelType::Message) {
       if (!msg.covariance) {
         return reject(SampleOutcome::RejectedCovariance, rejected_covariance_, "the message carries no covariance");
@@ -154,11 +175,11 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
       s << config_.unit_scale, config_.unit_scale, config_.unit_scale, 1.0, 1.0, 1.0;
       cov = s.asDiagonal() * C * s.asDiagonal();
     } else {
-      cov = modelCovariance(R);
+      cov = modelCovariance(R, cov_validated);
     }
     InsertResult result;
     try {
-      result = graph.addTrackedSample(config_.frame, msg.stamp, q, t, cov);
+      result = graph.addTrackedSample(config_.frame, msg.stamp, q, t, cov, cov_validated);
     } catch (const InvalidInputError& e) {
       const std::string what = e.what();
       if (what.find("covariance") != std::string::npos) {

@@ -158,6 +158,19 @@ Mat6 fromMessageCovariance(const Mat3& R, const Mat6& cov_message) {
   return toMessageCovariance(R.transpose(), cov_message);
 }
 
+namespace {
+// The extreme eigenvalues of the symmetric part of C; fixed-size solvers for the 3x3 and 6x6 covariances of the hot
+// paths (tracker samples, point covariances), so that checking them allocates nothing.
+template <int N>
+void extremeEigenvaluesFixed(const Eigen::Ref<const Eigen::MatrixXd>& C, double& lmin, double& lmax) {
+  using M = Eigen::Matrix<double, N, N>;
+  const M Cs = 0.5 * (C + C.transpose());
+  const Eigen::SelfAdjointEigenSolver<M> eig(Cs, Eigen::EigenvaluesOnly);
+  lmin = eig.eigenvalues().minCoeff();
+  lmax = eig.eigenvalues().maxCoeff();
+}
+}  // namespace
+
 void checkCovariance(const Eigen::Ref<const Eigen::MatrixXd>& C, const std::string& what) {
   checkFinite(C, what);
   const double scale = std::max(C.cwiseAbs().maxCoeff(), 1e-300);
@@ -167,10 +180,17 @@ void checkCovariance(const Eigen::Ref<const Eigen::MatrixXd>& C, const std::stri
     s << what << " is not symmetric: max |C - C^T| = " << asymmetry;
     throw InvalidInputError(s.str());
   }
-  const Eigen::MatrixXd Cs = 0.5 * (C + C.transpose());
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Cs, Eigen::EigenvaluesOnly);
-  const double lmin = eig.eigenvalues().minCoeff();
-  const double lmax = eig.eigenvalues().maxCoeff();
+  double lmin = 0.0, lmax = 0.0;
+  if (C.rows() == 6 && C.cols() == 6) {
+    extremeEigenvaluesFixed<6>(C, lmin, lmax);
+  } else if (C.rows() == 3 && C.cols() == 3) {
+    extremeEigenvaluesFixed<3>(C, lmin, lmax);
+  } else {
+    const Eigen::MatrixXd Cs = 0.5 * (C + C.transpose());
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Cs, Eigen::EigenvaluesOnly);
+    lmin = eig.eigenvalues().minCoeff();
+    lmax = eig.eigenvalues().maxCoeff();
+  }
   if (lmin < -1e-12 * std::max(lmax, 0.0) - 1e-300) {
     std::ostringstream s;
     s << what << " is not positive semi-definite: smallest eigenvalue " << lmin << " (largest " << lmax << ")";

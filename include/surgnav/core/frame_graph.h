@@ -243,10 +243,14 @@ class FrameGraph {
   /// MISSING at that stamp and then throws InvalidInputError naming the body and field; a non-orthonormal
   /// rotation or bad covariance throws without changing the edge. UnknownFrameError / TreeStructureError when
   /// body has no tracked edge. RejectedFuture (nothing inserted) for a stamp ahead of an external clock.
+  /// covariance_validated: the caller guarantees that `covariance` is finite, symmetric and PSD (a covariance it
+  /// built from an error model it validated once, tracked_body.h), so it is not checked again per sample.
   InsertResult addTrackedSample(const std::string& body, Stamp stamp, const Mat3& R_tracker_body,
-                                const Vec3& t_tracker_body, const std::optional<Mat6>& covariance = std::nullopt);
+                                const Vec3& t_tracker_body, const std::optional<Mat6>& covariance = std::nullopt,
+                                bool covariance_validated = false);
   InsertResult addTrackedSample(const std::string& body, Stamp stamp, const Quat& q_tracker_body,
-                                const Vec3& t_tracker_body, const std::optional<Mat6>& covariance = std::nullopt);
+                                const Vec3& t_tracker_body, const std::optional<Mat6>& covariance = std::nullopt,
+                                bool covariance_validated = false);
   /// The tracker reported the body lost at `stamp`: the edge is MISSING until a newer valid sample. A stamp
   /// older than the newest sample (a receive time behind the driver's stamps) is placed just after it.
   InsertResult markMissing(const std::string& body, Stamp stamp);
@@ -299,7 +303,9 @@ class FrameGraph {
   FrameId getOrAddFrameLocked(const std::string& name);
   void checkTreeEdgeLocked(FrameId parent, FrameId child) const;
   void setStaticImpl(const StaticEdge& description, const UncertainTransform& T, bool replace);
-  InsertResult insertSample(const std::string& body, TrackedSample sample, bool check_covariance);
+  /// check_covariance: the sample carries its own covariance (else the edge's default); validated: it needs no check.
+  InsertResult insertSample(const std::string& body, TrackedSample sample, bool check_covariance,
+                            bool validated = false);
   /// false when stamp is a backwards jump of the clock (setCurrentTime only)
   bool advanceClock(Stamp stamp);
   void clearBuffersLocked(Stamp new_now);

@@ -101,10 +101,15 @@ class TrackedBody {
  private:
   SampleOutcome reject(SampleOutcome outcome, std::atomic<std::uint64_t>& counter, const std::string& reason);
   double fleScale() const;  ///< (FLE used / configured FLE)^2 >= 1
+  /// modelCovariance(R); `validated` is true when the result needs no check (a rotation of the validated,
+  /// pose-independent model scaled by a finite factor is symmetric PSD), so the graph does not check it per sample.
+  std::optional<Mat6> modelCovariance(const Mat3& R_tracker_body, bool& validated) const;
 
   TrackedBodyConfig config_;
   bool isotropic_ = true;
   BodyErrorModel marker_model_;  // markers model for an isotropic FLE (pose independent)
+  bool marker_model_validated_ = false;  // marker_model_.covariance passed checkCovariance (once, at construction)
+  double marker_model_max_abs_ = 0.0;    // its largest |entry|
   std::atomic<double> fit_error_{-1.0};
   std::atomic<std::uint64_t> received_{0}, accepted_{0}, lost_{0}, frame_id_substituted_{0}, rejected_frame_id_{0},
       rejected_quaternion_{0}, rejected_distance_{0}, rejected_covariance_{0}, rejected_out_of_order_{0},
