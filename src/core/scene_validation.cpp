@@ -32,6 +32,8 @@ std::string num(double v) {
 
 /// The frame forest: one parent per child, known parents, no loops; rebuilds s.frames in tree order and returns
 /// the set of known frames.
+// The checks build on each other (every edge, then parents known, declared parents agreeing, loops, tree order)
+// over the same maps, so they stay in one function, in that order.
 std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>& declared, const YamlReader& in) {
   struct Edge {
     std::string parent;
@@ -187,13 +189,7 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
   for (const auto& e : s.static_edges) {
     const std::string entry = "static edge '" + e.parent + " -> " + e.child + "'";
     try {
-      checkRotation(e.rotation, "rotation");
-      checkFinite(e.translation, "translation");
-      checkCovariance(e.covariance, "covariance");
-      if (e.bounds) {
-        checkFinite(*e.bounds, "bounds");
-        if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-      }
+      checkStaticEdgeValues(e);
     } catch (const InvalidInputError& ex) {
       in.fail(entry, ex.what());
     }

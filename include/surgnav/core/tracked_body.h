@@ -104,6 +104,8 @@ class TrackedBody {
   /// modelCovariance(R); `validated` is true when the result needs no check (a rotation of the validated,
   /// pose-independent model scaled by a finite factor is symmetric PSD), so the graph does not check it per sample.
   std::optional<Mat6> modelCovariance(const Mat3& R_tracker_body, bool& validated) const;
+  /// The message model's covariance in metres, or none with `why` (no, non-finite, zero or "unknown" covariance).
+  std::optional<Mat6> messageCovariance(const TrackerMessage& msg, std::string& why) const;
 
   TrackedBodyConfig config_;
   bool isotropic_ = true;
