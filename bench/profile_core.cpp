@@ -62,9 +62,10 @@ struct NodeScene {
     }
     results.resize(scene.watches.size());
     watch_paths.resize(scene.watches.size());
+    tick(/*lookups=*/false);               // every body has data before the first lookup
     for (int k = 0; k < 200; ++k) tick();  // warm-up: paths known, buffers allocated
   }
-  void tick() {
+  void tick(bool lookups = true) {
     t += 1e-3;
     graph->setCurrentTime(t);
     const std::string frame_id = "tracker";
@@ -78,7 +79,7 @@ struct NodeScene {
       m.position = T.t;
       m.q_xyzw = Eigen::Vector4d(q.x(), q.y(), q.z(), q.w());
       if (bodies[i]->ingest(*graph, m) != SampleOutcome::Accepted) std::abort();
-      for (std::size_t w = 0; w < scene.watches.size(); ++w) {
+      for (std::size_t w = 0; lookups && w < scene.watches.size(); ++w) {
         const std::vector<FrameId>& path = watch_paths[w];
         if (!path.empty() && std::find(path.begin(), path.end(), body_frames[i]) == path.end()) continue;
         const WatchConfig& c = scene.watches[w];
