@@ -35,11 +35,14 @@ set +u; source "$devel_dir/setup.bash"; set -u
 port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 export ROS_MASTER_URI="http://127.0.0.1:$port" ROS_HOSTNAME=127.0.0.1 ROS_LOG_DIR="$out/ros_log_load"
 pids=()
-stop() { for p in "$@"; do kill -INT "$p" 2>/dev/null; done; for p in "$@"; do
-  for _ in $(seq 30); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done; kill -9 "$p" 2>/dev/null; done; }
-cleanup() { stop "${pids[@]}"; }
+# Every process is started with setsid (its own process group, pid = group id), so that stopping it also stops
+# what it spawned (roscore's rosmaster and rosout) and a Ctrl-C reaches this script, which stops them in order.
+stop() { for p in "$@"; do kill -INT -- "-$p" 2>/dev/null; done; for p in "$@"; do
+  for _ in $(seq 30); do kill -0 -- "-$p" 2>/dev/null || break; sleep 0.1; done; kill -9 -- "-$p" 2>/dev/null; done; }
+cleanup() { [ ${#pids[@]} -gt 0 ] && stop "${pids[@]}"; pids=(); }
 trap cleanup EXIT
-roscore -p "$port" > "$out/load_roscore.log" 2>&1 & pids+=($!)
+trap 'exit 130' INT TERM
+setsid roscore -p "$port" > "$out/load_roscore.log" 2>&1 & pids+=($!)
 for _ in $(seq 50); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
 status=0
 
@@ -51,7 +54,7 @@ measure() {
   rm -f "$stamps"
   rosparam set /load/done false; rosparam set /load/receiver_ready false
   if [ -n "$receiver" ]; then
-    "$bench/load_receiver" _mode:="$receiver" _label:="$label" _stamps_file:="$stamps" \
+    setsid "$bench/load_receiver" _mode:="$receiver" _label:="$label" _stamps_file:="$stamps" \
       _expected_duration:="$((duration + warmup))" "${RECEIVER_ARGS[@]}" > "$out/load_${label}_receiver.log" 2>&1 &
     rpid=$!; pids+=($rpid)
   fi
@@ -66,7 +69,7 @@ measure() {
 }
 
 start_node() {
-  "$node" __name:=surgnav_load _scene:="$here/bench/load_scene.yaml" _calibration_file:=none \
+  setsid "$node" __name:=surgnav_load _scene:="$here/bench/load_scene.yaml" _calibration_file:=none \
     > "$out/load_node.log" 2>&1 &
   node_pid=$!; pids+=($node_pid)
   for _ in $(seq 100); do rosservice list 2>/dev/null | grep -q /surgnav_load/lookup && break; sleep 0.1; done
@@ -85,12 +88,12 @@ RECEIVER_ARGS+=(_json:="$out/load_latency_ours.json" _ratio:=ingest_latency_p99_
 measure surgnav "$node_pid" pose error_bounds _cpu_json:="$out/load_cpu_ours.json" _cpu_ratio:=ingest_cpu_vs_tf2_listener/ours
 stop "$node_pid"
 
-"$bench/load_relay" > "$out/load_relay.log" 2>&1 & relay_pid=$!; pids+=($relay_pid)
+setsid "$bench/load_relay" > "$out/load_relay.log" 2>&1 & relay_pid=$!; pids+=($relay_pid)
 RECEIVER_ARGS=(_json:="$out/load_latency_peer.json" _ratio:=ingest_latency_p99_vs_relay/peer)
 measure relay "$relay_pid" pose relay
 stop "$relay_pid"
 
-"$bench/load_tf2_peer" > "$out/load_tf2_peer.log" 2>&1 & tf2_pid=$!; pids+=($tf2_pid)
+setsid "$bench/load_tf2_peer" > "$out/load_tf2_peer.log" 2>&1 & tf2_pid=$!; pids+=($tf2_pid)
 measure tf2_listener "$tf2_pid" tf "" _cpu_json:="$out/load_cpu_peer.json" _cpu_ratio:=ingest_cpu_vs_tf2_listener/peer
 stop "$tf2_pid"
 grep -E "^load_tf2_peer" "$out/load_tf2_peer.log" || true

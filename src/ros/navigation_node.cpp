@@ -1,6 +1,9 @@
 // Start-up of the surgnav node: scene, graph, calibration file, publishers, services, timers, spinners.
 #include "surgnav/ros/navigation_node.h"
 
+#include <algorithm>
+#include <cstdint>
+
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <visualization_msgs/MarkerArray.h>
@@ -117,7 +120,10 @@ void NavigationNode::buildGraph() {
 }
 
 void NavigationNode::advertise() {
-  error_bounds_publisher_ = pnh_.advertise<ErrorBound>("error_bounds", 100);
+  // One topic for every watch: at a 1 kHz tracker each on_update watch adds ~1000 messages/s, so the outgoing queue
+  // holds ~1 s per watch (the load benchmark lost messages in 100 ms stalls of the machine with a fixed 100).
+  const auto error_bounds_queue = static_cast<std::uint32_t>(std::max<std::size_t>(100, 1000 * scene_.watches.size()));
+  error_bounds_publisher_ = pnh_.advertise<ErrorBound>("error_bounds", error_bounds_queue);
   markers_publisher_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 10);
   diagnostics_publisher_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   consistency_publisher_ = pnh_.advertise<Consistency>("consistency", 100);
