@@ -13,17 +13,22 @@ mkdir -p "$out"
 rm -f "$out"/*.json
 status=0
 pids=()
-cleanup() { for p in "${pids[@]}"; do kill -INT "$p" 2>/dev/null; done; sleep 1; for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null; done; }
+# Each process in its own process group (setsid: pid = group id), stopped with what it spawned (roscore's
+# rosmaster and rosout); SIGKILL only for what has not exited 3 s after SIGINT.
+cleanup() { [ ${#pids[@]} -gt 0 ] || return 0; for p in "${pids[@]}"; do kill -INT -- "-$p" 2>/dev/null; done
+  for p in "${pids[@]}"; do for _ in $(seq 30); do kill -0 -- "-$p" 2>/dev/null || break; sleep 0.1; done
+    kill -9 -- "-$p" 2>/dev/null; done; pids=(); }
 trap cleanup EXIT
+trap 'exit 130' INT TERM
 if [ -x "$build_dir/bench/bench_lookup_service" ] && [ -f "$devel_dir/setup.bash" ]; then
   set +u; source "$devel_dir/setup.bash"; set -u
   port=$(/usr/bin/python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
   export ROS_MASTER_URI="http://127.0.0.1:$port" ROS_HOSTNAME=127.0.0.1 ROS_LOG_DIR="$out/ros_log"
-  roscore -p "$port" > "$out/roscore.log" 2>&1 & pids+=($!)
+  setsid roscore -p "$port" > "$out/roscore.log" 2>&1 & pids+=($!)
   for _ in $(seq 50); do rosparam list >/dev/null 2>&1 && break; sleep 0.2; done
-  "$devel_dir/lib/surgnav/surgnav_node" _scene:="$(dirname "$0")/../config/default_scene.yaml" _calibration_file:=none \
+  setsid "$devel_dir/lib/surgnav/surgnav_node" _scene:="$(dirname "$0")/../config/default_scene.yaml" _calibration_file:=none \
     > "$out/node.log" 2>&1 & pids+=($!)
-  "$build_dir/bench/echo_lookup_service" > "$out/echo.log" 2>&1 & pids+=($!)
+  setsid "$build_dir/bench/echo_lookup_service" > "$out/echo.log" 2>&1 & pids+=($!)
 fi
 for bin in "$build_dir"/bench/bench_*; do
   [ -x "$bin" ] || continue
