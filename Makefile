@@ -6,6 +6,7 @@
 #               doc/consistency.md)
 #   make false-alarms   MINUTES (default 10) of navigation without a bump: the consistency check's false alarms
 #   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
+#   make soak   10 minutes of the load benchmark's load on surgnav_node: RSS and CPU over time (not in CI)
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
 export PATH := /usr/bin:/bin:$(PATH)
@@ -16,7 +17,7 @@ JOBS ?= 2
 # CI-style `make test` does not change a compile flag and rebuild everything (the configure step is idempotent).
 WERROR_FLAG := $(if $(filter true,$(CI)),-DSURGNAV_WERROR=ON,)
 
-.PHONY: test demo false-alarms bench real-data deps configure build clean
+.PHONY: test demo false-alarms bench soak real-data deps configure build clean
 
 deps:
 	@bash scripts/install_deps.sh
@@ -52,6 +53,11 @@ real-data: build
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
 	@bash scripts/run_bench.sh $(BUILD_DIR) $(DEVEL_DIR)
+
+# LOAD_DURATION=<s> changes the 600 s.
+soak: configure
+	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
+	@bash scripts/run_load_bench.sh --soak $(BUILD_DIR) $(DEVEL_DIR)
 
 clean:
 	rm -rf $(BUILD_DIR) $(DEVEL_DIR) $(BUILD_DIR)-configure.log
