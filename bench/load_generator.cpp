@@ -51,6 +51,8 @@ void fillTransform(geometry_msgs::Transform& m, const RigidPose& T) {
 
 }  // namespace
 
+// One linear procedure (parameters, connections, warm-up, the timed run, the report), kept in one function so
+// that it reads top to bottom as the benchmark protocol of doc/scaling.md.
 int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]).rfind("--benchmark", 0) == 0) return 0;  // not a Google benchmark
   ros::init(argc, argv, "load_generator", ros::init_options::AnonymousName);

@@ -97,6 +97,8 @@ struct NodeScene {
 
 }  // namespace
 
+// One linear procedure: the scene, each profiled operation in turn (callgrind collects inside profileLoop), the
+// report; kept in one function so the measured operations read top to bottom (scripts/profile_core.sh).
 int main(int argc, char** argv) {
   if (argc > 1 && std::string(argv[1]).rfind("--benchmark", 0) == 0) return 0;  // not a Google benchmark
   if (argc < 2) {

@@ -9,7 +9,7 @@ build_dir=$(realpath -m "${1:-$here/build}")
 shift || true
 bin="$build_dir/bench/profile_core"
 [ -x "$bin" ] || { echo "profile_core.sh: $bin is not built (cmake --build $build_dir --target surgnav_benchmarks)"; exit 1; }
-command -v valgrind >/dev/null || { echo "profile_core.sh: valgrind is not installed"; exit 1; }
+command -v valgrind >/dev/null || { echo "profile_core.sh: valgrind is not installed (apt-get install valgrind; not in the install list: profiling only)"; exit 1; }
 ops=("$@")
 [ ${#ops[@]} -gt 0 ] || ops=(chain chain_tf2 latest latest_nomemo latest_tf2 interpolated interpolated_tf2 insert insert_tf2 node_tick)
 out=$(mktemp -d)

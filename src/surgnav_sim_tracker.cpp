@@ -100,149 +100,15 @@
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/sim/sim_robot.h"
 #include "surgnav/sim/sim_scenario.h"
+#include "sim_tracker/body_output.h"
+#include "sim_tracker/consistency_truth_output.h"
+#include "sim_tracker/robot_output.h"
 
 using namespace surgnav;
 using namespace surgnav::sim;
+using namespace surgnav::sim_tracker;
 
 namespace {
-
-/// One simulated tracked body and its reusable messages.
-struct BodyOutput {
-  SimBody body = SimBody::Pointer;
-  TrackedBodyConfig config;
-  ros::Publisher pub;
-  ros::Publisher truth_pub;
-  // Noise: markers (refit) or a Gaussian in the message convention (fixed / message models).
-  std::optional<MarkerPoseSimulator> markers;
-  bool isotropic_markers = true;
-  BodyErrorModel marker_model;  // isotropic: pose-independent internal covariance
-  Mat6 message_cov = Mat6::Zero();
-  Mat6 message_cov_sqrt = Mat6::Zero();
-  // Messages reused every sample (no per-message allocation of the frame id strings).
-  geometry_msgs::PoseStamped pose_msg;
-  geometry_msgs::TransformStamped transform_msg;
-  geometry_msgs::PoseWithCovarianceStamped pwc_msg;
-  geometry_msgs::PoseStamped truth_msg;
-  struct ArrayOutput* array = nullptr;  // PoseArray bodies: the shared message of their topic
-};
-
-/// One PoseArray topic shared by several bodies (polaris-style drivers).
-struct ArrayOutput {
-  ros::Publisher pub;
-  geometry_msgs::PoseArray msg;
-};
-
-/// The simulated arm holding the ultrasound probe (sim_robot.h): its JointState and the ground truth of the image.
-class RobotOutput {
- public:
-  RobotOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const SceneConfig& scene, const KinematicChainConfig& chain,
-              unsigned seed, bool noise)
-      : robot_(chain, imageEdge(scene, chain), seed, noise), noise_rng_(noiseSeed(seed)) {
-    joint_pub_ = nh.advertise<sensor_msgs::JointState>(chain.joint_states_topic, 100);
-    joint_msg_.name = robot_.chain().movableJointNames();
-    const TrackedBodyConfig* ref = scene.findTrackedBody("patient_ref");
-    with_ref_ = ref && ref->parent == chain.parent;
-    if (robot_.hasImage()) {
-      for (const WatchConfig& w : scene.watches) {
-        if (w.source == robot_.imageEdge().child) {
-          point_ = w.point;
-          break;
-        }
-      }
-      image_msg_.header.frame_id = point_msg_.header.frame_id = chain.parent;
-      point_ref_msg_.header.frame_id = "patient_ref";
-      image_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + robot_.imageEdge().child, 100);
-      point_pub_ = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/" + robot_.imageEdge().child + "_point", 100);
-      if (with_ref_) {
-        point_ref_pub_ = pnh.advertise<geometry_msgs::PointStamped>(
-            "ground_truth/" + robot_.imageEdge().child + "_point_in_patient_ref", 100);
-      }
-    } else {
-      ROS_WARN("surgnav_sim_tracker: no static edge 'us_image' under a link of chain '%s': joint states only",
-               chain.name.c_str());
-    }
-    setParameters(pnh);
-    ROS_INFO("surgnav_sim_tracker: robot '%s' (%zu joints) on %s, %s", chain.name.c_str(), joint_msg_.name.size(),
-             chain.joint_states_topic.c_str(), noise ? "drawn link/base/image errors and joint noise" : "exact");
-  }
-
-  /// One sample at scenario time t (s since the start); T_parent_ref: the true patient reference pose.
-  void publish(const ros::Time& stamp, double t, const RigidPose& T_parent_ref) {
-    robot_.trajectory().sample(t, q_, qd_);
-    if (robot_.hasImage()) {
-      const RigidPose T = robot_.imagePose(q_);
-      const Vec3 p = T * point_;
-      image_msg_.header.stamp = point_msg_.header.stamp = point_ref_msg_.header.stamp = stamp;
-      image_msg_.pose = ros_conv::toPoseMsg(T.R, T.t);
-      image_pub_.publish(image_msg_);
-      setPoint(point_msg_, p);
-      point_pub_.publish(point_msg_);
-      if (with_ref_) {
-        setPoint(point_ref_msg_, T_parent_ref.inverse() * p);
-        point_ref_pub_.publish(point_ref_msg_);
-      }
-    }
-    const Eigen::VectorXd q_read = robot_.measure(q_, noise_rng_);
-    joint_msg_.header.stamp = stamp;
-    joint_msg_.position.assign(q_read.data(), q_read.data() + q_read.size());
-    joint_msg_.velocity.assign(qd_.data(), qd_.data() + qd_.size());
-    joint_pub_.publish(joint_msg_);
-  }
-
- private:
-  static const StaticEdge* imageEdge(const SceneConfig& scene, const KinematicChainConfig& chain) {
-    const StaticEdge* e = scene.findStaticEdge("us_image");
-    if (!e) return nullptr;
-    const std::vector<std::string> links = chain.chain->linkNames();
-    return std::find(links.begin(), links.end(), e->parent) == links.end() ? nullptr : e;
-  }
-  // The joint noise has its own stream: the optical noise sequence of a seed is the same with or without a robot.
-  static std::mt19937 noiseSeed(unsigned seed) {
-    std::seed_seq seq{seed, 0x10147u};
-    return std::mt19937(seq);
-  }
-  static void setPoint(geometry_msgs::PointStamped& m, const Vec3& p) {
-    m.point.x = p.x();
-    m.point.y = p.y();
-    m.point.z = p.z();
-  }
-  static std::vector<double> asVector(const Vec6& v) { return std::vector<double>(v.data(), v.data() + 6); }
-
-  void setParameters(ros::NodeHandle& pnh) const {
-    pnh.setParam("robot/joint_names", joint_msg_.name);
-    pnh.setParam("robot/image_point", std::vector<double>{point_.x(), point_.y(), point_.z()});
-    pnh.setParam("robot/base_error", asVector(robot_.errors().base));
-    pnh.setParam("robot/image_error", asVector(robot_.errors().image));
-    std::vector<std::string> origins;
-    const auto& joints = robot_.chain().joints();
-    for (std::size_t i = 0; i < joints.size(); ++i) {
-      const Vec6& e = robot_.errors().origin[i];
-      if (e.isZero()) continue;
-      char buf[256];
-      std::snprintf(buf, sizeof buf, "%s %.9g %.9g %.9g %.9g %.9g %.9g", joints[i].name.c_str(), e(0), e(1), e(2),
-                    e(3), e(4), e(5));
-      origins.emplace_back(buf);
-    }
-    pnh.setParam("robot/origin_errors", origins);
-  }
-
-  SimRobot robot_;
-  std::mt19937 noise_rng_;
-  bool with_ref_ = false;
-  Vec3 point_ = Vec3::Zero();
-  Eigen::VectorXd q_, qd_;
-  ros::Publisher joint_pub_, image_pub_, point_pub_, point_ref_pub_;
-  sensor_msgs::JointState joint_msg_;
-  geometry_msgs::PoseStamped image_msg_;
-  geometry_msgs::PointStamped point_msg_, point_ref_msg_;
-};
-
-geometry_msgs::Pose nanPose() {
-  geometry_msgs::Pose p;
-  p.position.x = p.position.y = p.position.z = std::nan("");
-  p.orientation.x = p.orientation.y = p.orientation.z = p.orientation.w = std::nan("");
-  return p;
-}
 
 template <typename T>
 T param(ros::NodeHandle& nh, const std::string& name, const T& def) {
@@ -259,11 +125,6 @@ Vec3 param3(ros::NodeHandle& nh, const std::string& name, const Vec3& def) {
     throw InvalidInputError("~" + name + " must be [x, y, z], got " + std::to_string(v.size()) + " values");
   }
   return Vec3(v[0], v[1], v[2]);
-}
-
-std::vector<double> poseVector(const RigidPose& T) {
-  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(T.R));
-  return {T.t.x(), T.t.y(), T.t.z(), q(0), q(1), q(2), q(3)};
 }
 
 /// The scenario's settings from the private parameters (the header comment lists them).
@@ -284,81 +145,6 @@ SimScenarioConfig scenarioConfig(ros::NodeHandle& pnh, unsigned seed) {
   c.bump_axis = param3(pnh, "bump/axis", c.bump_axis);
   return c;
 }
-
-/// The ground truth of the consistency scenario: the landmark, the relation patient_ref -> patient_ref2 and the bump.
-class ConsistencyTruthOutput {
- public:
-  ConsistencyTruthOutput(ros::NodeHandle& pnh, const SimScenario& scenario, bool with_ref2)
-      : scenario_(scenario), with_ref2_(with_ref2) {
-    landmark_pub_ = pnh.advertise<geometry_msgs::PointStamped>("ground_truth/landmark_ct", 1, true);
-    const Vec3 l = scenario.landmarkCt();
-    pnh.setParam("landmark_ct", std::vector<double>{l.x(), l.y(), l.z()});
-    if (with_ref2_) {
-      relation_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/patient_ref2_in_patient_ref", 100);
-      relation_msg_.header.frame_id = "patient_ref";
-    }
-    const SimScenarioConfig& c = scenario.config();
-    if (c.bumpEnabled()) {
-      bump_pub_ = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/bump", 1, true);
-      const Vec6 z = scenario.bumpRelationChange();
-      pnh.setParam("bump/displacement", poseVector(scenario.bumpDisplacement(c.bump_time + c.bump_duration)));
-      pnh.setParam("bump/relation_change", std::vector<double>(z.data(), z.data() + 6));
-      ROS_INFO("surgnav_sim_tracker: bump of patient_ref at %.3f s: %.3f mm, %.3f deg over %.3f s (the relation to "
-               "patient_ref2 changes by %.3f mm, %.3f deg)", c.bump_time, c.bump_translation * 1e3,
-               c.bump_rotation * 180.0 / M_PI, c.bump_duration, z.head<3>().norm() * 1e3,
-               z.tail<3>().norm() * 180.0 / M_PI);
-    }
-  }
-
-  /// The latched landmark, once the clock runs.
-  void publishStatic(const ros::Time& now) {
-    geometry_msgs::PointStamped m;
-    m.header.stamp = now;
-    m.header.frame_id = "ct";
-    const Vec3 l = scenario_.landmarkCt();
-    m.point.x = l.x();
-    m.point.y = l.y();
-    m.point.z = l.z();
-    landmark_pub_.publish(m);
-  }
-
-  /// One sample at `elapsed` s since the start; ct_pub: the latched true registration, republished after the bump.
-  void publish(const ros::Time& stamp, double elapsed, const SimTruth& truth, ros::Publisher& ct_pub) {
-    if (with_ref2_) {
-      relation_msg_.header.stamp = stamp;
-      relation_msg_.pose = ros_conv::toPoseMsg(truth.T_patient_ref_ref2.R, truth.T_patient_ref_ref2.t);
-      relation_pub_.publish(relation_msg_);
-    }
-    const SimScenarioConfig& c = scenario_.config();
-    if (!c.bumpEnabled()) return;
-    const RigidPose B = scenario_.bumpDisplacement(c.bump_time + c.bump_duration);
-    if (!bump_announced_ && elapsed >= c.bump_time) {
-      bump_announced_ = true;
-      geometry_msgs::PoseStamped m;
-      m.header.stamp = stamp;
-      m.header.frame_id = "patient_ref";
-      m.pose = ros_conv::toPoseMsg(B.R, B.t);
-      bump_pub_.publish(m);
-      ROS_WARN("surgnav_sim_tracker: t = %.3f s: patient_ref bumped", elapsed);
-    }
-    if (!registration_moved_ && elapsed >= c.bump_time + c.bump_duration) {
-      registration_moved_ = true;
-      const RigidPose T = B.inverse() * scenario_.T_patient_ref_ct();
-      geometry_msgs::PoseStamped m;
-      m.header.stamp = stamp;
-      m.header.frame_id = "patient_ref";
-      m.pose = ros_conv::toPoseMsg(T.R, T.t);
-      ct_pub.publish(m);
-    }
-  }
-
- private:
-  const SimScenario& scenario_;
-  bool with_ref2_ = false;
-  bool bump_announced_ = false, registration_moved_ = false;
-  ros::Publisher landmark_pub_, relation_pub_, bump_pub_;
-  geometry_msgs::PoseStamped relation_msg_;
-};
 
 /// The node's own settings (the header comment lists them).
 struct NodeSettings {
@@ -392,81 +178,6 @@ NodeSettings nodeSettings(ros::NodeHandle& pnh) {
     throw InvalidInputError("~lost_report must be none, nan or stamp_zero, got '" + s.lost_report + "'");
   }
   return s;
-}
-
-/// The output of one scripted tracked body: its publishers (PoseArray bodies share their topic's entry of
-/// `arrays`), reusable messages and noise model.
-std::unique_ptr<BodyOutput> makeBodyOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const TrackedBodyConfig& tb,
-                                           SimBody b, bool noise,
-                                           std::map<std::string, std::unique_ptr<ArrayOutput>>& arrays) {
-  auto out = std::make_unique<BodyOutput>();
-  out->body = b;
-  out->config = tb;
-  const std::string frame_id = tb.frame_id.empty() ? tb.parent : tb.frame_id;
-  switch (tb.message_type) {
-    case TrackerMessageType::PoseStamped:
-      out->pub = nh.advertise<geometry_msgs::PoseStamped>(tb.topic, 100);
-      break;
-    case TrackerMessageType::TransformStamped:
-      out->pub = nh.advertise<geometry_msgs::TransformStamped>(tb.topic, 100);
-      break;
-    case TrackerMessageType::PoseWithCovarianceStamped:
-      out->pub = nh.advertise<geometry_msgs::PoseWithCovarianceStamped>(tb.topic, 100);
-      break;
-    case TrackerMessageType::PoseArray: {
-      auto& a = arrays[tb.topic];
-      if (!a) {
-        a = std::make_unique<ArrayOutput>();
-        a->pub = nh.advertise<geometry_msgs::PoseArray>(tb.topic, 100);
-        a->msg.header.frame_id = frame_id;
-      }
-      if (a->msg.poses.size() <= static_cast<std::size_t>(tb.index)) a->msg.poses.resize(tb.index + 1, nanPose());
-      out->array = a.get();
-      break;
-    }
-  }
-  out->pose_msg.header.frame_id = frame_id;
-  out->transform_msg.header.frame_id = frame_id;
-  out->transform_msg.child_frame_id = tb.frame;
-  out->pwc_msg.header.frame_id = frame_id;
-  out->truth_msg.header.frame_id = tb.parent;
-  out->truth_pub = pnh.advertise<geometry_msgs::PoseStamped>("ground_truth/" + tb.frame, 100);
-
-  const BodyErrorModelConfig& em = tb.error_model;
-  if (em.type == BodyErrorModelType::Markers) {
-    out->markers.emplace(em.markers, em.marker_covariances);
-    out->isotropic_markers = isIsotropicFle(em.marker_covariances);  // the node's rule (body_error_model.h)
-    if (out->isotropic_markers) {
-      out->marker_model = markerBodyErrorModel(em.markers, em.marker_covariances, Mat3::Identity(), em.fit);
-    }
-  } else if (em.type == BodyErrorModelType::Fixed) {
-    out->message_cov = em.covariance;
-  } else {
-    Vec6 sig;
-    sig << 2.5e-4, 2.5e-4, 2.5e-4, 1e-3, 1e-3, 1e-3;
-    out->message_cov = sig.cwiseAbs2().asDiagonal();
-  }
-  out->message_cov_sqrt = covarianceSqrt(out->message_cov);
-  ROS_INFO("surgnav_sim_tracker: %s on %s (%s, %s noise)", tb.frame.c_str(), tb.topic.c_str(),
-           toString(tb.message_type).c_str(), noise ? toString(em.type).c_str() : "no");
-  return out;
-}
-
-/// The outputs of the scene's tracked bodies that the scenario scripts (the others are warned about).
-std::vector<std::unique_ptr<BodyOutput>> makeBodyOutputs(ros::NodeHandle& nh, ros::NodeHandle& pnh,
-                                                         const SceneConfig& scene, bool noise,
-                                                         std::map<std::string, std::unique_ptr<ArrayOutput>>& arrays) {
-  std::vector<std::unique_ptr<BodyOutput>> bodies;
-  for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
-    SimBody b;
-    if (!bodyFromFrameName(tb.frame, b)) {
-      ROS_WARN("surgnav_sim_tracker: the scenario does not script tracked body '%s' (topic %s): not simulated",
-               tb.frame.c_str(), tb.topic.c_str());
-      continue;
-    }
-    bodies.push_back(makeBodyOutput(nh, pnh, tb, b, noise, arrays));
-  }
-  return bodies;
 }
 
 /// The simulated arm when the scene has the kinematic chain 'arm' and ~robot is true; null otherwise.
