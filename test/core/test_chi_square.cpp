@@ -9,6 +9,7 @@
 
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/core/errors.h"
+#include "expect_invalid.h"
 
 using namespace surgnav;
 
@@ -16,17 +17,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-void expectInvalidNaming(const std::function<void()>& f, const std::string& field) {
-  try {
-    f();
-    ADD_FAILURE() << "accepted bad " << field;
-  } catch (const InvalidInputError& e) {
-    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-  }
-}
-
 }  // namespace
-
 
 TEST(ChiSquare, QuantilesAgreeWithTables) {
   // The values of the brief (standard tables), and more of the same tables (checked with scipy.stats.chi2.ppf).

@@ -17,6 +17,7 @@
 #include "surgnav/core/consistency.h"
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/core/errors.h"
+#include "expect_invalid.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 
@@ -74,15 +75,6 @@ Vec6 errorOf(const UncertainTransform& T, const Pose& truth) {
 }
 
 const Pose kTruth{rodrigues(Vec3(0.3, -0.5, 0.8), 1.1), Vec3(0.12, -0.34, 0.56)};
-
-void expectInvalidNaming(const std::function<void()>& f, const std::string& field) {
-  try {
-    f();
-    ADD_FAILURE() << "accepted bad " << field;
-  } catch (const InvalidInputError& e) {
-    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-  }
-}
 
 }  // namespace
 
