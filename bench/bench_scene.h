@@ -7,6 +7,7 @@
 #include <geometry_msgs/TransformStamped.h>
 
 #include "surgnav/core/rotation.h"
+#include "surgnav/core/uncertain_transform.h"
 
 namespace surgnav::bench {
 
@@ -27,6 +28,17 @@ inline Mat6 trackerCovariance() {
   s << 2.5e-4, 2.5e-4, 5e-4, 1e-3, 1e-3, 5e-4;  // m, rad
   return s.cwiseAbs2().asDiagonal();
 }
+
+/// The four edges of the navigation chain ct <- patient_ref <- tracker -> pointer -> tip with their covariances.
+struct ChainEdges {
+  UncertainTransform T_tracker_ref =
+      UncertainTransform::fromMessage(kTrackerPatientRef.R, kTrackerPatientRef.t, trackerCovariance());
+  UncertainTransform T_tracker_pointer =
+      UncertainTransform::fromMessage(kTrackerPointer.R, kTrackerPointer.t, trackerCovariance());
+  UncertainTransform T_ref_ct = UncertainTransform::fromMessage(kPatientRefCt.R, kPatientRefCt.t, 1e-6 * Mat6::Identity());
+  UncertainTransform T_pointer_tip =
+      UncertainTransform::fromMessage(kPointerTip.R, kPointerTip.t, 1e-8 * Mat6::Identity());
+};
 
 inline geometry_msgs::TransformStamped toMsg(const Pose& p, const std::string& parent, const std::string& child,
                                              double stamp) {

@@ -108,14 +108,11 @@ int main(int argc, char** argv) {
   const std::string op = argv[1];
   const long n = argc > 2 ? std::atol(argv[2]) : 10000;
   if (op == "chain") {
-    const UncertainTransform T_tracker_ref =
-        UncertainTransform::fromMessage(kTrackerPatientRef.R, kTrackerPatientRef.t, trackerCovariance());
-    const UncertainTransform T_tracker_pointer =
-        UncertainTransform::fromMessage(kTrackerPointer.R, kTrackerPointer.t, trackerCovariance());
-    const UncertainTransform T_ref_ct =
-        UncertainTransform::fromMessage(kPatientRefCt.R, kPatientRefCt.t, 1e-6 * Mat6::Identity());
-    const UncertainTransform T_pointer_tip =
-        UncertainTransform::fromMessage(kPointerTip.R, kPointerTip.t, 1e-8 * Mat6::Identity());
+    const ChainEdges edges;
+    const UncertainTransform& T_tracker_ref = edges.T_tracker_ref;
+    const UncertainTransform& T_tracker_pointer = edges.T_tracker_pointer;
+    const UncertainTransform& T_ref_ct = edges.T_ref_ct;
+    const UncertainTransform& T_pointer_tip = edges.T_pointer_tip;
     profileLoop(n, [&](long) {
       const UncertainTransform T_ct_tip = T_ref_ct.inverse() * T_tracker_ref.inverse() * T_tracker_pointer * T_pointer_tip;
       const PointErrorReport report = pointErrorReport(T_ct_tip, Vec3::Zero(), 0.95);
