@@ -53,13 +53,17 @@ inline std::array<StaticTf, 1 + kWatches> staticEdges() {
   return e;
 }
 
-/// utime + stime of a process (s), from /proc/<pid>/stat; -1 when unreadable.
-inline double processCpuSeconds(int pid) {
+/// CPU seconds of a process, from /proc/<pid>/stat (utime, stime); both -1 when unreadable.
+struct CpuTimes {
+  double user = -1.0, system = -1.0;
+  double total() const { return user + system; }
+};
+inline CpuTimes processCpuTimes(int pid) {
   std::ifstream f("/proc/" + std::to_string(pid) + "/stat");
   std::string line;
-  if (!std::getline(f, line)) return -1.0;
+  if (!std::getline(f, line)) return {};
   const std::size_t close = line.rfind(')');  // the command name may hold spaces
-  if (close == std::string::npos) return -1.0;
+  if (close == std::string::npos) return {};
   std::istringstream s(line.substr(close + 2));
   std::string field;
   unsigned long long utime = 0, stime = 0;
@@ -67,7 +71,13 @@ inline double processCpuSeconds(int pid) {
     if (k == 14) utime = std::stoull(field);
     if (k == 15) stime = std::stoull(field);
   }
-  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  const double hz = static_cast<double>(sysconf(_SC_CLK_TCK));
+  return CpuTimes{static_cast<double>(utime) / hz, static_cast<double>(stime) / hz};
+}
+/// utime + stime of a process (s); -1 when unreadable.
+inline double processCpuSeconds(int pid) {
+  const CpuTimes c = processCpuTimes(pid);
+  return c.user < 0.0 ? -1.0 : c.total();
 }
 
 /// Resident set size of a process (MB), from /proc/<pid>/statm; -1 when unreadable.

@@ -123,6 +123,7 @@ int main(int argc, char** argv) {
   const long long total_ticks = warmup_ticks + static_cast<long long>(duration * rate);
   std::vector<long long> stamps;
   stamps.reserve(static_cast<std::size_t>(total_ticks - warmup_ticks));
+  CpuTimes cpu_start;
   double cpu0 = 0.0, rss_warm = -1.0, rss_last = -1.0;
   ros::WallTime wall0;
   double next_rss = 0.0, last_sample_cpu = 0.0;
@@ -134,7 +135,8 @@ int main(int argc, char** argv) {
   long long tick = 0;
   for (; tick < total_ticks && ros::ok(); ++tick) {
     if (tick == warmup_ticks) {
-      cpu0 = cpu_pid > 0 ? processCpuSeconds(cpu_pid) : 0.0;
+      cpu_start = cpu_pid > 0 ? processCpuTimes(cpu_pid) : CpuTimes{};
+      cpu0 = cpu_start.total();
       wall0 = last_sample_wall = ros::WallTime::now();
       last_sample_cpu = cpu0;
       rss_warm = cpu_pid > 0 ? processRssMb(cpu_pid) : -1.0;
@@ -181,7 +183,8 @@ int main(int argc, char** argv) {
     }
   }
   const double wall = (ros::WallTime::now() - wall0).toSec();
-  const double cpu1 = cpu_pid > 0 ? processCpuSeconds(cpu_pid) : 0.0;
+  const CpuTimes cpu_end = cpu_pid > 0 ? processCpuTimes(cpu_pid) : CpuTimes{};
+  const double cpu1 = cpu_end.total();
   const long long measured_ticks = static_cast<long long>(stamps.size());
   const double messages = static_cast<double>(measured_ticks) * kBodies;
   std::printf("load %s: %lld ticks of %d messages (%.0f Hz per body) in %.1f s measured after %.0f s warm-up; "
@@ -189,8 +192,10 @@ int main(int argc, char** argv) {
               label.c_str(), measured_ticks, kBodies, rate, wall, warmup, late_ticks);
   if (cpu_pid > 0 && messages > 0) {
     const double cpu = cpu1 - cpu0;
-    std::printf("load %s: cpu of pid %d: %.2f s over %.1f s (%.1f %% of a core), %.3f s per 1e5 tracker messages\n",
-                label.c_str(), cpu_pid, cpu, wall, 100.0 * cpu / wall, 1e5 * cpu / messages);
+    std::printf("load %s: cpu of pid %d: %.2f s over %.1f s (%.1f %% of a core; user %.2f s, system %.2f s), "
+                "%.3f s per 1e5 tracker messages\n",
+                label.c_str(), cpu_pid, cpu, wall, 100.0 * cpu / wall, cpu_end.user - cpu_start.user,
+                cpu_end.system - cpu_start.system, 1e5 * cpu / messages);
     if (!writeRatioJson(cpu_json, cpu_ratio, 1e5 * cpu / messages)) std::printf("load: cannot write %s\n", cpu_json.c_str());
   }
   if (rss_interval > 0.0 && cpu_pid > 0) {
@@ -208,6 +213,9 @@ int main(int argc, char** argv) {
     std::ofstream f(stamps_file, std::ios::binary);
     f.write(reinterpret_cast<const char*>(stamps.data()), static_cast<std::streamsize>(stamps.size() * sizeof(long long)));
   }
+  // Every tick sent, warm-up included, per body: the receiver compares it with the node's own count of received
+  // messages (/diagnostics), which separates messages lost before the node from ErrorBounds lost after it.
+  nh.setParam("/load/sent_per_body", static_cast<int>(tick));
   nh.setParam("/load/done", true);
   return 0;
 }

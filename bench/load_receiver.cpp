@@ -12,9 +12,11 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <vector>
 
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <geometry_msgs/PoseStamped.h>
 #include <ros/ros.h>
 
@@ -35,6 +37,18 @@ struct Record {
 std::mutex g_mutex;  // the spinner thread appends, main reads at the end
 std::vector<Record> g_records;
 std::vector<std::pair<long long, std::string>> g_invalid;  // invalid ErrorBounds: stamp, status and message
+std::map<std::string, long long> g_node_received;         // the node's /diagnostics: body frame -> messages received
+
+// "surgnav: <frame>" statuses carry the body's cumulative "received" count.
+void recordDiagnostics(const diagnostic_msgs::DiagnosticArray& a) {
+  std::lock_guard<std::mutex> lock(g_mutex);
+  for (const auto& status : a.status) {
+    if (status.name.rfind("surgnav: ", 0) != 0) continue;
+    for (const auto& kv : status.values) {
+      if (kv.key == "received") g_node_received[status.name.substr(9)] = std::atoll(kv.value.c_str());
+    }
+  }
+}
 
 void record(int stream, const ros::Time& stamp, bool valid) {
   const ros::Time now = ros::Time::now();
@@ -88,6 +102,9 @@ int main(int argc, char** argv) {
           }
         },
         ros::VoidConstPtr(), hints));
+    subs.push_back(nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+        "/diagnostics", 100, [](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) { recordDiagnostics(*a); },
+        ros::VoidConstPtr(), hints));
   } else if (mode == "relay") {
     for (int k = 0; k < kWatches; ++k) {
       names.push_back(relayTopic(watchBody(k)));
@@ -105,7 +122,7 @@ int main(int argc, char** argv) {
   const ros::WallTime give_up = ros::WallTime::now() + ros::WallDuration(30.0);
   while (ros::ok() && ros::WallTime::now() < give_up) {
     bool connected = true;
-    for (const auto& s : subs) connected = connected && s.getNumPublishers() > 0;
+    for (const auto& s : subs) connected = connected && (s.getNumPublishers() > 0 || s.getTopic() == "/diagnostics");
     if (connected) break;
     ros::WallDuration(0.05).sleep();
   }
@@ -115,8 +132,10 @@ int main(int argc, char** argv) {
     ros::WallDuration(0.2).sleep();
     nh.getParam("/load/done", done);
   }
-  ros::WallDuration(1.0).sleep();  // stragglers
+  ros::WallDuration(1.5).sleep();  // stragglers, and one more /diagnostics (1 Hz) after the last message
   spinner.stop();
+  int sent_per_body = 0;
+  nh.getParam("/load/sent_per_body", sent_per_body);
 
   std::vector<long long> ticks;
   {
@@ -177,6 +196,20 @@ int main(int argc, char** argv) {
   for (const auto& [stamp, text] : g_invalid) {
     if (stamp < first || stamp > last || ++shown > 3) continue;
     std::printf("latency %s: invalid at +%.3f s: %s\n", label.c_str(), (stamp - ticks.front()) * 1e-9, text.c_str());
+  }
+  // Where messages were lost: before the node (its subscriber queues, the transport) or after it.
+  if (mode == "error_bounds") {
+    long long input_lost = 0, bodies = 0;
+    for (int i = 0; i < kBodies; ++i) {
+      const auto it = g_node_received.find(kBodyFrames[i]);
+      if (it == g_node_received.end()) continue;
+      ++bodies;
+      input_lost += std::max(0LL, sent_per_body - it->second);
+    }
+    std::printf("latency %s: node input: %lld of %lld sent tracker messages (%lld bodies, warm-up included) not "
+                "received by the node%s\n",
+                label.c_str(), input_lost, static_cast<long long>(sent_per_body) * bodies, bodies,
+                bodies == kBodies ? "" : " (no /diagnostics for some bodies)");
   }
   std::fflush(stdout);
   if (!writeRatioJson(json, ratio, p99)) std::printf("latency: cannot write %s\n", json.c_str());

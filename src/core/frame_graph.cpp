@@ -39,8 +39,10 @@ void checkTrackedConfig(const std::string& edge, const TrackedEdgeConfig& config
     throw InvalidInputError(edge + "extrapolation_tolerance must be finite and >= 0, got " +
                             fmtTime(config.extrapolation_tolerance));
   }
-  if (config.max_samples < 2) {
-    throw InvalidInputError(edge + "max_samples must be >= 2, got " + std::to_string(config.max_samples));
+  if (config.max_samples < 2 || config.max_samples > kMaxBufferSamples) {
+    // The upper limit: the ring's storage is reserved in one block at the first sample (tracked_buffer.h).
+    throw InvalidInputError(edge + "max_samples must be in [2, " + std::to_string(kMaxBufferSamples) + "], got " +
+                            std::to_string(config.max_samples));
   }
   try {
     checkCovariance(config.default_covariance, "default_covariance");

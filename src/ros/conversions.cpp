@@ -397,26 +397,39 @@ void fillLookupResponse(const LookupResult& r, const std::string& target, const 
   copyFigures(r, res);
 }
 
-surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
-                                 const std::string& source, const Vec3& point_source, double confidence) {
-  surgnav::ErrorBound eb;
+void fillErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
+                    const std::string& source, const Vec3& point_source, double confidence, surgnav::ErrorBound& eb) {
+  // Every field is assigned (strings and the path by assignment, which keeps their storage).
   eb.header.frame_id = target;
   eb.header.stamp = stampOrZero(r.stamp);
   eb.name = watch_name;
   eb.target_frame = target;
   eb.source_frame = source;
   eb.point_in_source = toPointMsg(point_source);
-  eb.confidence = confidence;
   eb.valid = r.ok();
   eb.status = errorBoundStatus(r.status);
   eb.message = r.ok() ? r.warning : r.message;
-  eb.path = pathTargetToSource(r);
-  if (!eb.valid) return eb;  // numbers stay 0: not meaningful
+  eb.path.assign(r.path_names.rbegin(), r.path_names.rend());
+  if (!eb.valid) {  // numbers 0: not meaningful
+    eb.point = geometry_msgs::Point();
+    eb.transform = geometry_msgs::Transform();
+    eb.pose_covariance.fill(0.0);
+    eb.point_covariance.fill(0.0);
+    eb.rms = eb.bound = eb.worst_case = eb.rotation_rms = eb.rotation_bound = eb.rotation_worst_case = 0.0;
+    eb.confidence = confidence;
+    return;
+  }
   const UncertainTransform& T = r.T_target_source;
   eb.point = toPointMsg(r.point.point.position);
   eb.transform = toTransformMsg(T.rotation(), T.translation());
   eb.pose_covariance = toArray36(T.messageCovariance());
   copyFigures(r, eb);
+}
+
+surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
+                                 const std::string& source, const Vec3& point_source, double confidence) {
+  surgnav::ErrorBound eb;
+  fillErrorBound(r, watch_name, target, source, point_source, confidence, eb);
   return eb;
 }
 

@@ -127,7 +127,7 @@ void NavigationNode::advertise() {
   markers_publisher_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 10);
   diagnostics_publisher_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   consistency_publisher_ = pnh_.advertise<Consistency>("consistency", 100);
-  tf_broadcaster_ = std::make_unique<tf2_ros::TransformBroadcaster>();
+  tf_publisher_ = nh_.advertise<tf2_msgs::TFMessage>("/tf", 100);
   tf_static_broadcaster_ = std::make_unique<tf2_ros::StaticTransformBroadcaster>();
   // /tf_static follows every change of the write path, under its lock (one broadcaster call at a time).
   store_->setChangeCallback([this](const std::vector<StaticEdge>& edges) { publishStaticTransforms(edges); });

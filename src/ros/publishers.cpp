@@ -38,10 +38,18 @@ void NavigationNode::evaluateWatch(Watch& watch, bool publish) {
   watch.last_valid = valid;
   watch.last_status = status;
   watch.last_stamp = r.stamp;
-  const ErrorBound msg = ros_conv::toErrorBound(r, c.name, c.target, c.source, c.point, c.confidence);
+  ErrorBound& msg = watch.message;
+  ros_conv::fillErrorBound(r, c.name, c.target, c.source, c.point, c.confidence, msg);
   error_bounds_publisher_.publish(msg);
   if (!valid) return;  // an invalid chain is never published as a pose
-  watch.pose_publisher.publish(ros_conv::toPoseWithCovarianceStamped(r.T_target_source, c.target, msg.header.stamp));
+  if (watch.pose_publisher.getNumSubscribers() > 0) {
+    geometry_msgs::PoseWithCovarianceStamped& pose = watch.pose_message;
+    pose.header.frame_id = c.target;
+    pose.header.stamp = msg.header.stamp;
+    pose.pose.pose = ros_conv::toPoseMsg(msg.transform);
+    pose.pose.covariance = msg.pose_covariance;  // the same convention and frame: converted once
+    watch.pose_publisher.publish(pose);
+  }
   publishMarkers(watch);
 }
 

@@ -13,6 +13,13 @@
 
 namespace surgnav {
 
+namespace {
+// Messages held per tracker subscription: 1 s of a 1 kHz body. A stall of the tracker thread (a loaded machine)
+// then delays samples rather than losing them (roscpp drops the oldest of a full queue, silently); a sample
+// processed late is judged by max_age like any late sample (STALE), and the buffer keeps the whole history.
+constexpr std::uint32_t kTrackerQueue = 1000;
+}  // namespace
+
 void NavigationNode::subscribeBodies() {
   const auto hints = ros::TransportHints().tcpNoDelay();
   std::map<std::string, std::vector<Body*>> arrays;  // PoseArray topic -> its bodies
@@ -20,16 +27,19 @@ void NavigationNode::subscribeBodies() {
     Body* body = body_ptr.get();
     const TrackedBodyConfig& config = body->input.config();
     const std::string& topic = config.topic;
+    body->tf.transforms.resize(1);
+    body->tf.transforms[0].header.frame_id = config.parent;
+    body->tf.transforms[0].child_frame_id = config.frame;
     switch (config.message_type) {
       case TrackerMessageType::PoseStamped:
         body->subscriber = tracker_nh_.subscribe<geometry_msgs::PoseStamped>(
-            topic, 100, [this, body](const geometry_msgs::PoseStamped::ConstPtr& m) {
+            topic, kTrackerQueue, [this, body](const geometry_msgs::PoseStamped::ConstPtr& m) {
               onTrackerMessage(*body, m->header, m->pose, nullptr);
             }, ros::VoidConstPtr(), hints);
         break;
       case TrackerMessageType::TransformStamped:
         body->subscriber = tracker_nh_.subscribe<geometry_msgs::TransformStamped>(
-            topic, 100, [this, body](const geometry_msgs::TransformStamped::ConstPtr& m) {
+            topic, kTrackerQueue, [this, body](const geometry_msgs::TransformStamped::ConstPtr& m) {
               const std::string& frame = body->input.config().frame;
               if (!m->child_frame_id.empty() && m->child_frame_id != frame) {
                 body->input.refuse(SampleOutcome::RejectedFrameId,
@@ -41,7 +51,7 @@ void NavigationNode::subscribeBodies() {
         break;
       case TrackerMessageType::PoseWithCovarianceStamped:
         body->subscriber = tracker_nh_.subscribe<geometry_msgs::PoseWithCovarianceStamped>(
-            topic, 100, [this, body](const geometry_msgs::PoseWithCovarianceStamped::ConstPtr& m) {
+            topic, kTrackerQueue, [this, body](const geometry_msgs::PoseWithCovarianceStamped::ConstPtr& m) {
               onTrackerMessage(*body, m->header, m->pose.pose, &m->pose.covariance);
             }, ros::VoidConstPtr(), hints);
         break;
@@ -58,14 +68,14 @@ void NavigationNode::subscribeBodies() {
   // Robots: one JointState topic per kinematic chain.
   for (std::size_t i = 0; i < chains_.size(); ++i) {
     joint_state_subscribers_.push_back(tracker_nh_.subscribe<sensor_msgs::JointState>(
-        chains_[i]->config().joint_states_topic, 100,
+        chains_[i]->config().joint_states_topic, kTrackerQueue,
         [this, i](const sensor_msgs::JointState::ConstPtr& m) { onJointState(i, m->header, m->name, m->position); },
         ros::VoidConstPtr(), hints));
   }
   // polaris-style drivers: one PoseArray for every tool, each body at its index.
   for (auto& [topic, bodies] : arrays) {
     array_subscribers_.push_back(tracker_nh_.subscribe<geometry_msgs::PoseArray>(
-        topic, 100, [this, bodies = bodies](const geometry_msgs::PoseArray::ConstPtr& m) {
+        topic, kTrackerQueue, [this, bodies = bodies](const geometry_msgs::PoseArray::ConstPtr& m) {
           for (Body* body : bodies) {
             const std::size_t index = static_cast<std::size_t>(body->input.config().index);
             if (index >= m->poses.size()) {
@@ -104,10 +114,11 @@ void NavigationNode::onTrackerMessage(Body& body, const std_msgs::Header& header
   const SampleOutcome outcome =
       body.input.ingest(*graph_, ros_conv::toTrackerMessage(header, pose, covariance, now.toSec()), &T_tracker_body);
   if (outcome == SampleOutcome::Accepted) {
-    const TrackedBodyConfig& config = body.input.config();
-    pivot_.add(config.frame, T_tracker_body);
-    tf_broadcaster_->sendTransform(
-        ros_conv::toTransformStamped(T_tracker_body, config.parent, config.frame, header.stamp));
+    pivot_.add(body.input.config().frame, T_tracker_body);
+    geometry_msgs::TransformStamped& ts = body.tf.transforms[0];
+    ts.header.stamp = header.stamp;
+    ts.transform = ros_conv::toTransformMsg(T_tracker_body.R, T_tracker_body.t);
+    tf_publisher_.publish(body.tf);
   }
   if (outcome == SampleOutcome::Accepted || outcome == SampleOutcome::Lost) onFrameUpdated(body.frame);
 }
@@ -123,12 +134,12 @@ void NavigationNode::onJointState(std::size_t chain, const std_msgs::Header& hea
     std::vector<std::pair<const ChainJoint*, RigidPose>> links;
     Stamp stamp = 0.0;
     if (c.newestLinkTransforms(links, stamp)) {
-      std::vector<geometry_msgs::TransformStamped> tfs;
-      tfs.reserve(links.size());
+      tf2_msgs::TFMessage tfs;
+      tfs.transforms.reserve(links.size());
       for (const auto& [joint, T] : links) {
-        tfs.push_back(ros_conv::toTransformStamped(T, joint->parent_link, joint->child_link, header.stamp));
+        tfs.transforms.push_back(ros_conv::toTransformStamped(T, joint->parent_link, joint->child_link, header.stamp));
       }
-      tf_broadcaster_->sendTransform(tfs);
+      tf_publisher_.publish(tfs);
     }
   }
   onFramesUpdated(chain_frames_[chain]);

@@ -42,6 +42,9 @@ using Stamp = double;
 /// Two stamps this close are the same sample (s).
 constexpr double kSameStampTolerance = 1e-9;
 
+/// The largest max_samples an edge accepts: 2^20 samples, 17 min of a 1 kHz body (~450 MB of tracked samples).
+constexpr std::size_t kMaxBufferSamples = std::size_t(1) << 20;
+
 /// The time rules of one buffered edge (all in seconds except max_samples).
 struct BufferRules {
   double max_age = 0.5;                  ///< STALE beyond this age of the newest sample (> 0)
@@ -75,8 +78,14 @@ class TimeBuffer {
   /// New rules; the samples are kept (pruned to the new limits).
   void reconfigure(const BufferRules& rules) {
     std::unique_lock<std::shared_mutex> lock(mutex_);
+    std::vector<Sample> kept;
+    kept.reserve(count_);
+    for (std::size_t i = 0; i < count_; ++i) kept.push_back(at(i));
     rules_ = rules;
-    while (count_ > rules_.max_samples) popFront();
+    ring_ = std::vector<Sample>();  // the storage is sized for the new max_samples at the next sample
+    head_ = 0;
+    count_ = 0;
+    for (const Sample& s : kept) pushBack(s);
     if (count_ > 0) prune();
   }
 
@@ -161,6 +170,12 @@ class TimeBuffer {
     return Counters{count_, repeated_stamps_, dropped_out_of_order_};
   }
 
+  /// Samples the storage holds without reallocating (0 before the first sample).
+  std::size_t capacity() const {
+    std::shared_lock<std::shared_mutex> lock(mutex_);
+    return ring_.capacity();
+  }
+
  private:
   template <class F>
   BufferStatus evaluateLocked(Stamp t, bool latest, Stamp now, BufferFailure& fail, F&& f) const {
@@ -227,30 +242,34 @@ class TimeBuffer {
     return BufferStatus::Ok;
   }
 
-  const Sample& at(std::size_t i) const { return ring_[(head_ + i) & (ring_.size() - 1)]; }
-  Sample& at(std::size_t i) { return ring_[(head_ + i) & (ring_.size() - 1)]; }
+  const Sample& at(std::size_t i) const { return ring_[(head_ + i) & mask_]; }
+  Sample& at(std::size_t i) { return ring_[(head_ + i) & mask_]; }
 
   void popFront() {
-    head_ = (head_ + 1) & (ring_.size() - 1);
+    head_ = (head_ + 1) & mask_;
     --count_;
   }
 
+  // The ring's capacity is the power of two at or above max_samples (index by mask), reserved at the first sample
+  // and never reallocated. Until the write position first wraps it is ring_.size(), so the ring fills by
+  // push_back: the reserved pages are touched one sample at a time. (Growing by doubling instead copied every
+  // sample and touched the new block at once: at 1 kHz, with 10 bodies growing at the same tick, the tracker
+  // thread stalled for ~0.2 s and the input queues overflowed; doc/scaling.md.)
   void pushBack(const Sample& s) {
+    if (ring_.capacity() == 0) {
+      std::size_t cap = 2;
+      while (cap < rules_.max_samples) cap <<= 1;
+      ring_.reserve(cap);
+      mask_ = cap - 1;
+    }
     if (count_ == rules_.max_samples) popFront();
-    if (count_ == ring_.size()) grow();
-    ring_[(head_ + count_) & (ring_.size() - 1)] = s;
+    const std::size_t k = (head_ + count_) & mask_;
+    if (k == ring_.size()) {
+      ring_.push_back(s);
+    } else {
+      ring_[k] = s;
+    }
     ++count_;
-  }
-
-  // Capacity is a power of two (index by mask) that grows up to the next power of two of max_samples.
-  void grow() {
-    std::size_t cap_limit = 1;
-    while (cap_limit < rules_.max_samples) cap_limit <<= 1;
-    const std::size_t cap = std::min(std::max<std::size_t>(16, 2 * ring_.size()), cap_limit);
-    std::vector<Sample> bigger(cap);
-    for (std::size_t i = 0; i < count_; ++i) bigger[i] = at(i);
-    ring_.swap(bigger);
-    head_ = 0;
   }
 
   void prune() {
@@ -270,7 +289,8 @@ class TimeBuffer {
 
   mutable std::shared_mutex mutex_;
   BufferRules rules_;
-  std::vector<Sample> ring_;
+  std::vector<Sample> ring_;  // capacity mask_ + 1, reserved at the first sample
+  std::size_t mask_ = 0;
   std::size_t head_ = 0;
   std::size_t count_ = 0;
   std::uint64_t repeated_stamps_ = 0;

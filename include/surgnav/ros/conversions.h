@@ -170,6 +170,10 @@ void fillLookupResponse(const LookupResult& r, const std::string& target, const 
 /// the configured point_in_source and confidence is 0.
 surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
                                  const std::string& source, const Vec3& point_source, double confidence);
+/// The same into an existing message, every field assigned: a watch reuses one message, so that publishing at
+/// tracker rate allocates nothing once the strings and the path have their size.
+void fillErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
+                    const std::string& source, const Vec3& point_source, double confidence, surgnav::ErrorBound& eb);
 
 // ----- registration / pivot calibration -----
 /// success = true, message = the result's warnings joined with "; ", transform and covariance (public

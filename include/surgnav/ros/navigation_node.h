@@ -21,14 +21,16 @@
 #include <string>
 #include <vector>
 
+#include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <std_srvs/SetBool.h>
 #include <std_srvs/Trigger.h>
+#include <tf2_msgs/TFMessage.h>
 #include <tf2_ros/static_transform_broadcaster.h>
-#include <tf2_ros/transform_broadcaster.h>
 
 #include "surgnav/CalibratePivot.h"
+#include "surgnav/ErrorBound.h"
 #include "surgnav/CaptureRelation.h"
 #include "surgnav/CollectPoint.h"
 #include "surgnav/ListFrames.h"
@@ -75,12 +77,15 @@ class NavigationNode {
     TrackedBody input;
     FrameId frame = kNoFrame;
     ros::Subscriber subscriber, fit_error_subscriber;
+    tf2_msgs::TFMessage tf;  // its /tf message, frame names set once: per sample only the pose and stamp change
   };
   // Touched only by the tracker thread.
   struct Watch {
     WatchConfig config;
     ros::Publisher pose_publisher;
     LookupResult result;             // reused: no allocation per evaluation
+    ErrorBound message;              // reused likewise (ros_conv::fillErrorBound)
+    geometry_msgs::PoseWithCovarianceStamped pose_message;
     std::vector<FrameId> last_path;  // the chain at the last successful evaluation
     bool published = false, last_valid = false;
     std::string last_status;
@@ -154,7 +159,7 @@ class NavigationNode {
   std::uint64_t reported_time_jumps_ = 0;  // tracker thread
 
   ros::Publisher error_bounds_publisher_, markers_publisher_, diagnostics_publisher_, consistency_publisher_;
-  std::unique_ptr<tf2_ros::TransformBroadcaster> tf_broadcaster_;
+  ros::Publisher tf_publisher_;  // /tf, as tf2_ros::TransformBroadcaster does, with the bodies' messages reused
   std::unique_ptr<tf2_ros::StaticTransformBroadcaster> tf_static_broadcaster_;  // used under the store's lock
   std::vector<ros::ServiceServer> services_;
   ros::Timer clock_timer_, diagnostics_timer_;
