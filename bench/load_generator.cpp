@@ -5,7 +5,7 @@
 //   pose  geometry_msgs/PoseStamped on /load/<frame>/pose (surgnav_node and the relay peer)
 //   tf    one tf2_msgs/TFMessage per body on /tf (same poses, same ten messages per tick) and the scene's static
 //         edges once on /tf_static (the tf2_ros::TransformListener peer)
-// Runs ~warmup s, then ~duration s measured: the CPU time of ~cpu_pid (utime + stime from /proc) over the measured
+// Runs ~warmup s, then ~duration s measured: the CPU time of ~cpu_pid (+ ~cpu_pids; utime + stime from /proc) over the measured
 // ticks, per 1e5 tracker messages, optionally written as a ratio side (~cpu_json, ~cpu_ratio); every ~rss_interval s
 // (0 = off) the RSS and CPU of ~cpu_pid (the soak). The measured ticks' stamps go to ~stamps_file (int64 ns, for the
 // receiver's drop count); /load/done is set when finished. With ~wait_receiver, waits for /load/receiver_ready.
@@ -13,6 +13,8 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <sstream>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -62,6 +64,31 @@ int main(int argc, char** argv) {
   const double warmup = pnh.param("warmup", 5.0);
   const double duration = pnh.param("duration", 60.0);
   const int cpu_pid = pnh.param("cpu_pid", 0);
+  // ~cpu_pids: more processes whose CPU is summed with ~cpu_pid's (comma-separated; the two-node run).
+  std::vector<int> cpu_pids;
+  if (cpu_pid > 0) cpu_pids.push_back(cpu_pid);
+  {
+    std::string list;
+    int one = 0;
+    if (pnh.getParam("cpu_pids", one)) {
+      list = std::to_string(one);  // a single pid arrives as an int parameter
+    } else {
+      pnh.getParam("cpu_pids", list);
+    }
+    std::istringstream more(list);
+    for (std::string p; std::getline(more, p, ',');) {
+      if (!p.empty()) cpu_pids.push_back(std::stoi(p));
+    }
+  }
+  auto cpuOf = [&cpu_pids]() {
+    CpuTimes sum{0.0, 0.0};
+    for (int p : cpu_pids) {
+      const CpuTimes c = processCpuTimes(p);
+      sum.user += c.user;
+      sum.system += c.system;
+    }
+    return sum;
+  };
   const double rss_interval = pnh.param("rss_interval", 0.0);
   const std::string label = pnh.param<std::string>("label", mode);
   const std::string cpu_json = pnh.param<std::string>("cpu_json", "");
@@ -135,7 +162,7 @@ int main(int argc, char** argv) {
   long long tick = 0;
   for (; tick < total_ticks && ros::ok(); ++tick) {
     if (tick == warmup_ticks) {
-      cpu_start = cpu_pid > 0 ? processCpuTimes(cpu_pid) : CpuTimes{};
+      cpu_start = cpuOf();
       cpu0 = cpu_start.total();
       wall0 = last_sample_wall = ros::WallTime::now();
       last_sample_cpu = cpu0;
@@ -183,18 +210,20 @@ int main(int argc, char** argv) {
     }
   }
   const double wall = (ros::WallTime::now() - wall0).toSec();
-  const CpuTimes cpu_end = cpu_pid > 0 ? processCpuTimes(cpu_pid) : CpuTimes{};
+  const CpuTimes cpu_end = cpuOf();
   const double cpu1 = cpu_end.total();
   const long long measured_ticks = static_cast<long long>(stamps.size());
   const double messages = static_cast<double>(measured_ticks) * kBodies;
   std::printf("load %s: %lld ticks of %d messages (%.0f Hz per body) in %.1f s measured after %.0f s warm-up; "
               "%lld ticks sent late (> 1 period)\n",
               label.c_str(), measured_ticks, kBodies, rate, wall, warmup, late_ticks);
-  if (cpu_pid > 0 && messages > 0) {
+  if (!cpu_pids.empty() && messages > 0) {
     const double cpu = cpu1 - cpu0;
-    std::printf("load %s: cpu of pid %d: %.2f s over %.1f s (%.1f %% of a core; user %.2f s, system %.2f s), "
+    std::string pids;
+    for (int p : cpu_pids) pids += (pids.empty() ? "" : "+") + std::to_string(p);
+    std::printf("load %s: cpu of pid %s: %.2f s over %.1f s (%.1f %% of a core; user %.2f s, system %.2f s), "
                 "%.3f s per 1e5 tracker messages\n",
-                label.c_str(), cpu_pid, cpu, wall, 100.0 * cpu / wall, cpu_end.user - cpu_start.user,
+                label.c_str(), pids.c_str(), cpu, wall, 100.0 * cpu / wall, cpu_end.user - cpu_start.user,
                 cpu_end.system - cpu_start.system, 1e5 * cpu / messages);
     if (!writeRatioJson(cpu_json, cpu_ratio, 1e5 * cpu / messages)) std::printf("load: cannot write %s\n", cpu_json.c_str());
   }

@@ -1,5 +1,7 @@
 // The receiving end of the node-level load benchmark (scripts/run_load_bench.sh). ~mode:
 //   error_bounds  subscribes ~topic (surgnav/ErrorBound, the node's ~error_bounds); one stream per watch name
+//                 (~watches: their indices, default "0,1,2,3,4"), and /diagnostics (of ~node, default any) for
+//                 the node's own count of received tracker messages: input losses vs ~/load/sent_per_body
 //   relay         subscribes the relay peer's /load_relay/tool<k>/pose, k = 1..5 (the bodies that complete the
 //                 watches' chains at each tick, load_common.h), one stream per topic
 // Latency of a message = its receipt time (ros::Time::now(), wall clock) - its header stamp (the tick's send time;
@@ -14,6 +16,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <sstream>
 #include <vector>
 
 #include <diagnostic_msgs/DiagnosticArray.h>
@@ -39,8 +42,11 @@ std::vector<Record> g_records;
 std::vector<std::pair<long long, std::string>> g_invalid;  // invalid ErrorBounds: stamp, status and message
 std::map<std::string, long long> g_node_received;         // the node's /diagnostics: body frame -> messages received
 
-// "surgnav: <frame>" statuses carry the body's cumulative "received" count.
-void recordDiagnostics(const diagnostic_msgs::DiagnosticArray& a) {
+// "surgnav: <frame>" statuses carry the body's cumulative "received" count; only those of ~node when it is set
+// (two nodes publish on /diagnostics in the two-node run).
+void recordDiagnostics(const ros::MessageEvent<diagnostic_msgs::DiagnosticArray const>& event, const std::string& node) {
+  if (!node.empty() && event.getPublisherName() != node) return;
+  const diagnostic_msgs::DiagnosticArray& a = *event.getMessage();
   std::lock_guard<std::mutex> lock(g_mutex);
   for (const auto& status : a.status) {
     if (status.name.rfind("surgnav: ", 0) != 0) continue;
@@ -78,20 +84,25 @@ int main(int argc, char** argv) {
   const std::string json = pnh.param<std::string>("json", "");
   const std::string ratio = pnh.param<std::string>("ratio", "");
   const double expected_duration = pnh.param("expected_duration", 120.0);
-  nh.setParam("/load/receiver_ready", false);
+  // ~ready_param: set true once subscribed (the generator waits for /load/receiver_ready; a second receiver in
+  // the two-node run uses its own, which the script waits for).
+  const std::string ready_param = pnh.param<std::string>("ready_param", "/load/receiver_ready");
+  nh.setParam(ready_param, false);
   g_records.reserve(static_cast<std::size_t>((expected_duration + 30.0) * 1000.0 * kWatches));
 
   const auto hints = ros::TransportHints().tcpNoDelay();
   std::vector<ros::Subscriber> subs;
   std::vector<std::string> names;
   if (mode == "error_bounds") {
-    for (int k = 0; k < kWatches; ++k) names.push_back(watchName(k));
+    // ~watches: the watch indices (0-based, comma-separated) the node under test has; default all five.
+    std::istringstream watches(pnh.param<std::string>("watches", "0,1,2,3,4"));
+    for (std::string k; std::getline(watches, k, ',');) names.push_back(watchName(std::stoi(k)));
     subs.push_back(nh.subscribe<surgnav::ErrorBound>(
         topic, 10000,
         [&names](const surgnav::ErrorBound::ConstPtr& m) {
           int stream = -1;
-          for (int k = 0; k < kWatches; ++k) {
-            if (m->name == names[k]) stream = k;
+          for (std::size_t k = 0; k < names.size(); ++k) {
+            if (m->name == names[k]) stream = static_cast<int>(k);
           }
           if (stream >= 0) record(stream, m->header.stamp, m->valid);
           if (!m->valid) {
@@ -102,8 +113,11 @@ int main(int argc, char** argv) {
           }
         },
         ros::VoidConstPtr(), hints));
+    const std::string node = pnh.param<std::string>("node", "");
     subs.push_back(nh.subscribe<diagnostic_msgs::DiagnosticArray>(
-        "/diagnostics", 100, [](const diagnostic_msgs::DiagnosticArray::ConstPtr& a) { recordDiagnostics(*a); },
+        "/diagnostics", 100,
+        boost::function<void(const ros::MessageEvent<diagnostic_msgs::DiagnosticArray const>&)>(
+            [node](const ros::MessageEvent<diagnostic_msgs::DiagnosticArray const>& e) { recordDiagnostics(e, node); }),
         ros::VoidConstPtr(), hints));
   } else if (mode == "relay") {
     for (int k = 0; k < kWatches; ++k) {
@@ -126,7 +140,7 @@ int main(int argc, char** argv) {
     if (connected) break;
     ros::WallDuration(0.05).sleep();
   }
-  nh.setParam("/load/receiver_ready", true);
+  nh.setParam(ready_param, true);
   bool done = false;
   while (ros::ok() && !done) {
     ros::WallDuration(0.2).sleep();
@@ -209,7 +223,7 @@ int main(int argc, char** argv) {
     std::printf("latency %s: node input: %lld of %lld sent tracker messages (%lld bodies, warm-up included) not "
                 "received by the node%s\n",
                 label.c_str(), input_lost, static_cast<long long>(sent_per_body) * bodies, bodies,
-                bodies == kBodies ? "" : " (no /diagnostics for some bodies)");
+                bodies > 0 ? "" : " (no /diagnostics from the node)");
   }
   std::fflush(stdout);
   if (!writeRatioJson(json, ratio, p99)) std::printf("latency: cannot write %s\n", json.c_str());

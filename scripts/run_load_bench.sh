@@ -5,7 +5,8 @@
 # (default 60), three times, against:
 #   1. surgnav_node (load scene, 5 on_update watches), bench/load_receiver on its ~error_bounds;
 #   2. bench/load_relay (subscribe, republish), the same receiver on the relayed poses of the watched tools;
-#   3. bench/load_tf2_peer (tf2_ros::TransformListener + the watches' bare lookups) fed the same poses on /tf.
+#   3. bench/load_tf2_peer (tf2_ros::TransformListener + the watches' bare lookups) fed the same poses on /tf;
+#   and (LOAD_TWO_NODES=0 skips it) the same load split between two surgnav_node processes (doc/scaling.md).
 # Prints per phase the latency p50/p99/max, drops and out-of-order messages per watch, and the CPU per 1e5 tracker
 # messages; writes the ratio sides (ingest_latency_p99_vs_relay, ingest_cpu_vs_tf2_listener) as JSON for
 # scripts/bench_ratios.py into <build>/bench_results. Everything started here is stopped on exit.
@@ -68,11 +69,12 @@ measure() {
   fi
 }
 
+# start_node [name] [scene]: surgnav_node as /<name> (default surgnav_load, bench/load_scene.yaml); sets node_pid.
 start_node() {
-  setsid "$node" __name:=surgnav_load _scene:="$here/bench/load_scene.yaml" _calibration_file:=none \
-    > "$out/load_node.log" 2>&1 &
+  local name=${1:-surgnav_load} scene=${2:-$here/bench/load_scene.yaml}
+  setsid "$node" __name:="$name" _scene:="$scene" _calibration_file:=none > "$out/load_node_$name.log" 2>&1 &
   node_pid=$!; pids+=($node_pid)
-  for _ in $(seq 100); do rosservice list 2>/dev/null | grep -q /surgnav_load/lookup && break; sleep 0.1; done
+  for _ in $(seq 100); do rosservice list 2>/dev/null | grep -q "/$name/lookup" && break; sleep 0.1; done
 }
 
 echo "== load: 10 bodies x 1 kHz, 5 on_update watches; ${warmup} s warm-up + ${duration} s measured per run"
@@ -87,6 +89,29 @@ start_node
 RECEIVER_ARGS+=(_json:="$out/load_latency_ours.json" _ratio:=ingest_latency_p99_vs_relay/ours)
 measure surgnav "$node_pid" pose error_bounds _cpu_json:="$out/load_cpu_ours.json" _cpu_ratio:=ingest_cpu_vs_tf2_listener/ours
 stop "$node_pid"
+
+# The two-node split (doc/scaling.md, "How a larger setup splits"): the same ten bodies shared by two nodes by
+# tool, each also subscribing the patient reference its watches need: A has patient_ref tool1 tool2 body6 body7
+# and watches 1-2, B patient_ref tool3 tool4 tool5 body8 body9 and watches 3-5. CPU is the sum of both nodes.
+if [ "${LOAD_TWO_NODES:-1}" != 0 ]; then
+  split="$here/scripts/split_load_scene.py"
+  /usr/bin/python3 "$split" "$here/bench/load_scene.yaml" "$out/load_scene_a.yaml" patient_ref tool1 tool2 body6 body7 &&
+    /usr/bin/python3 "$split" "$here/bench/load_scene.yaml" "$out/load_scene_b.yaml" patient_ref tool3 tool4 tool5 body8 body9 ||
+    status=1
+  start_node surgnav_load_a "$out/load_scene_a.yaml"; a_pid=$node_pid
+  start_node surgnav_load_b "$out/load_scene_b.yaml"; b_pid=$node_pid
+  rosparam set /load/done false; rosparam set /load/receiver_b_ready false
+  setsid "$bench/load_receiver" _mode:=error_bounds _label:=two_nodes_b _stamps_file:="$out/load_two_nodes.stamps" \
+    _expected_duration:="$((duration + warmup))" _topic:=/surgnav_load_b/error_bounds _watches:=2,3,4 \
+    _node:=/surgnav_load_b _ready_param:=/load/receiver_b_ready > "$out/load_two_nodes_b_receiver.log" 2>&1 &
+  rb_pid=$!; pids+=($rb_pid)
+  for _ in $(seq 150); do [ "$(rosparam get /load/receiver_b_ready 2>/dev/null)" = true ] && break; sleep 0.2; done
+  RECEIVER_ARGS=(_topic:=/surgnav_load_a/error_bounds _watches:=0,1 _node:=/surgnav_load_a)
+  measure two_nodes "$a_pid" pose error_bounds _cpu_pids:="$b_pid"
+  wait "$rb_pid" || status=1
+  grep -E "^latency" "$out/load_two_nodes_b_receiver.log" | grep -v "_tip_in_ct" || { cat "$out/load_two_nodes_b_receiver.log"; status=1; }
+  stop "$a_pid" "$b_pid"
+fi
 
 setsid "$bench/load_relay" > "$out/load_relay.log" 2>&1 & relay_pid=$!; pids+=($relay_pid)
 RECEIVER_ARGS=(_json:="$out/load_latency_peer.json" _ratio:=ingest_latency_p99_vs_relay/peer)
