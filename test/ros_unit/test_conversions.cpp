@@ -438,6 +438,38 @@ TEST(Conversions, ErrorBoundOfFailingLookupIsInvalid) {
   expectAllNumbersZero(eg);
 }
 
+// A watch reuses one ErrorBound (fillErrorBound): whatever it held before, each fill equals a fresh toErrorBound
+// of the same result: a failure after a success carries none of the success's numbers, and a success after a
+// failure, or with a shorter path, none of the failure's text or path.
+TEST(Conversions, ReusedErrorBoundEqualsAFreshOne) {
+  FrameGraph g;
+  buildScene(g);
+  const Vec3 q(0.0, 0.0, 0.01);
+  const LookupResult long_ok = g.tryLookup("patient_ref", "pointer_tip", 0.0, q, 0.9);
+  const LookupResult short_ok = g.tryLookup("pointer", "pointer_tip", 0.0, q, 0.95);
+  g.setCurrentTime(103.0);
+  const LookupResult stale = g.tryLookup("patient_ref", "pointer_tip", 0.0, q, 0.95);
+  ASSERT_TRUE(long_ok.ok()) << long_ok.message;
+  ASSERT_TRUE(short_ok.ok()) << short_ok.message;
+  ASSERT_EQ(stale.status, LookupStatus::Stale);
+  surgnav::ErrorBound reused;
+  struct Step {
+    const LookupResult* r;
+    const char* target;
+    const char* source;
+    double confidence;
+  };
+  const Step steps[] = {{&long_ok, "patient_ref", "pointer_tip", 0.9}, {&stale, "patient_ref", "pointer_tip", 0.95},
+                        {&long_ok, "patient_ref", "pointer_tip", 0.9}, {&short_ok, "pointer", "pointer_tip", 0.95},
+                        {&stale, "patient_ref", "pointer_tip", 0.95},  {&short_ok, "pointer", "pointer_tip", 0.95}};
+  for (const Step& st : steps) {
+    fillErrorBound(*st.r, "w", st.target, st.source, q, st.confidence, reused);
+    const surgnav::ErrorBound fresh = toErrorBound(*st.r, "w", st.target, st.source, q, st.confidence);
+    EXPECT_TRUE(reused == fresh) << "after " << toString(st.r->status) << " " << st.target << " <- " << st.source;
+    if (!st.r->ok()) expectAllNumbersZero(reused);
+  }
+}
+
 TEST(Conversions, RegisterResponse) {
   RegistrationProblem prob;
   const Mat3 R = sampleRotation();
