@@ -249,6 +249,8 @@ double largestEigenvalue(const Mat3& S) {
 }
 }  // namespace
 
+double largestSymmetricEigenvalue(const Mat3& S) { return largestEigenvalue(S); }
+
 double confidenceBound(const Mat3& Sigma, double confidence) {
   const double q = chi2inv3(confidence);
   return std::sqrt(q * std::max(largestEigenvalue(Sigma), 0.0));

@@ -5,9 +5,11 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 
+#include "surgnav/core/error_bounds.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
 
@@ -198,14 +200,24 @@ PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& poses, con
       const Mat3 RP12 = R[k] * P12;
       Mat3 H = R[k] * P11 * R[k].transpose() - RP12 - RP12.transpose() + P22;
       H = 0.5 * (H + H.transpose());
-      Eigen::SelfAdjointEigenSolver<Mat3> he(Mat3::Identity() - H);
-      // 1 - h_i -> 0 only for a pose that alone determines a direction (an outlier there is invisible);
-      // the floor keeps s_k finite (r_k is ~0 along that direction anyway).
-      const Vec3 q = he.eigenvectors().transpose() * r;
+      // s_k^2 = r^T (I - H)^-1 r. While the leverage lambda_max(H) <= |H|_F (H is symmetric) stays well below 1,
+      // I - H is well conditioned and one Cholesky solve gives s_k (an iterative eigendecomposition per pose cost
+      // half of the whole calibration). lambda_max itself (closed form) only where it can raise the maximum.
+      const double upper = H.norm();
+      if (upper > f.max_leverage) f.max_leverage = std::max(f.max_leverage, largestSymmetricEigenvalue(H));
+      const Mat3 M = Mat3::Identity() - H;
       double s2 = 0.0;
-      for (int i = 0; i < 3; ++i) s2 += q(i) * q(i) / std::max(he.eigenvalues()(i), 1e-12);
+      const Eigen::LLT<Mat3> llt(M);
+      if (upper < 1.0 - 1e-6 && llt.info() == Eigen::Success) {
+        s2 = r.dot(llt.solve(r));
+      } else {
+        // 1 - h_i -> 0 only for a pose that alone determines a direction (an outlier there is invisible);
+        // the floor keeps s_k finite (r_k is ~0 along that direction anyway).
+        const Eigen::SelfAdjointEigenSolver<Mat3> he(M);
+        const Vec3 q = he.eigenvectors().transpose() * r;
+        for (int i = 0; i < 3; ++i) s2 += q(i) * q(i) / std::max(he.eigenvalues()(i), 1e-12);
+      }
       f.stud[k] = std::sqrt(s2);
-      f.max_leverage = std::max(f.max_leverage, 1.0 - he.eigenvalues().minCoeff());
     }
     return f;
   };

@@ -49,6 +49,9 @@ struct ErrorFigures {
 };
 
 double rmsError(const Mat3& Sigma);
+/// The largest eigenvalue of the symmetric part of a 3x3 matrix: closed form (Eigen's computeDirect arithmetic)
+/// with a refinement where the two largest nearly coincide; accurate to ~eps * |S|, no allocation, no iteration.
+double largestSymmetricEigenvalue(const Mat3& S);
 double confidenceBound(const Mat3& Sigma, double confidence);
 ErrorFigures errorFigures(const Mat3& Sigma, const Vec3& worst_case_axes, double confidence);
 
