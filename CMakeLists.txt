@@ -41,51 +41,40 @@ if(SURGNAV_MSG_FILES OR SURGNAV_SRV_FILES)
 endif()
 
 catkin_package(
-  INCLUDE_DIRS include
-  LIBRARIES surgnav_core surgnav_ros
+  INCLUDE_DIRS include core/include
+  LIBRARIES surgnav_core surgnav_conversions surgnav_ros
   CATKIN_DEPENDS roscpp std_msgs std_srvs geometry_msgs sensor_msgs visualization_msgs diagnostic_msgs
                  tf2 tf2_ros tf2_msgs tf2_eigen tf2_geometry_msgs rosbag message_runtime
   DEPENDS EIGEN3 urdfdom)
 
 # ---------------------------------------------------------------------------------------------------
-# surgnav_core: ROS-free by build rule. ROS lives in /usr/include on these machines, so leaving the catkin
-# include directories out is not enough: a directory of "poison" headers that shadow every ROS header
-# (each one an #error) is searched first, so an #include <ros/...> in the core fails to compile.
-include(cmake/RosPoison.cmake)
-surgnav_make_ros_poison(${CMAKE_BINARY_DIR}/ros_poison SURGNAV_ROS_POISON_DIR)
+# The libraries (doc/architecture.md):
+#   surgnav_core         core/: ROS-free, a plain CMake package of its own (core/CMakeLists.txt)
+#   surgnav_sim          the simulated tracker's scenario, ROS-free like the core but not part of it
+#   surgnav_conversions  message <-> core conversions: the node, the simulator and the bridge link it
+#   surgnav_ros          the node (subscribe -> convert -> session -> publish)
+#   surgnav_igtl         the OpenIGTLink server (ROS-free) and its ROS bridge; links no node code
+add_subdirectory(core)
 
-file(GLOB SURGNAV_CORE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/core/*.cpp)
-add_library(surgnav_core ${SURGNAV_CORE_SOURCES})
-target_include_directories(surgnav_core BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
-target_include_directories(surgnav_core PUBLIC ${PROJECT_SOURCE_DIR}/include)
-target_include_directories(surgnav_core SYSTEM PUBLIC ${EIGEN3_INCLUDE_DIRS} ${YAML_CPP_INCLUDE_DIR})
-target_link_libraries(surgnav_core PUBLIC yaml-cpp pthread PRIVATE urdfdom::urdfdom_model)
-set_target_properties(surgnav_core PROPERTIES POSITION_INDEPENDENT_CODE ON)
-# The uncertainty propagation is small fixed-size linear algebra on every lookup: -O3 (full unrolling and
-# vectorisation of the 3x3 block loops) roughly halves its cost against the default -O2 of RelWithDebInfo.
-target_compile_options(surgnav_core PRIVATE -O3)
-
-# surgnav_sim: the simulated tracker's scenario (ground truth, marker noise), ROS-free like the core but not part
-# of it: the simulator node and its tests link it.
 file(GLOB SURGNAV_SIM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/sim/*.cpp)
 add_library(surgnav_sim ${SURGNAV_SIM_SOURCES})
 target_include_directories(surgnav_sim BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
+target_include_directories(surgnav_sim PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(surgnav_sim PUBLIC surgnav_core)
 set_target_properties(surgnav_sim PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# ---------------------------------------------------------------------------------------------------
-# The ROS layer and executables (catkin headers as system headers, so their warnings cannot fail -Werror).
-file(GLOB SURGNAV_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
-if(SURGNAV_ROS_SOURCES)
-  add_library(surgnav_ros ${SURGNAV_ROS_SOURCES})
-  target_include_directories(surgnav_ros SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
-  target_link_libraries(surgnav_ros PUBLIC surgnav_core ${catkin_LIBRARIES})
-  if(SURGNAV_HAVE_MESSAGES)
-    add_dependencies(surgnav_ros ${PROJECT_NAME}_generate_messages_cpp)
-  endif()
-endif()
+# ROS code: catkin headers as system headers, so their warnings cannot fail -Werror.
+file(GLOB SURGNAV_CONVERSIONS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/conversions/*.cpp)
+add_library(surgnav_conversions ${SURGNAV_CONVERSIONS_SOURCES})
+target_include_directories(surgnav_conversions PUBLIC ${PROJECT_SOURCE_DIR}/include)
+target_include_directories(surgnav_conversions SYSTEM PUBLIC ${catkin_INCLUDE_DIRS})
+target_link_libraries(surgnav_conversions PUBLIC surgnav_core ${catkin_LIBRARIES})
+add_dependencies(surgnav_conversions ${PROJECT_NAME}_generate_messages_cpp)
 
-# ---------------------------------------------------------------------------------------------------
+file(GLOB SURGNAV_ROS_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/ros/*.cpp)
+add_library(surgnav_ros ${SURGNAV_ROS_SOURCES})
+target_link_libraries(surgnav_ros PUBLIC surgnav_conversions)
+
 # surgnav_igtl: the OpenIGTLink server for 3D Slicer (igtl_server.cpp: OpenIGTLink and the standard library
 # only, compiled against the ROS poison headers) and its ROS glue (igtl_bridge.cpp), doc/slicer.md.
 # libopenigtlink-dev (1.11) installs a config file that sets variables only (no imported target); its
@@ -98,39 +87,38 @@ if(NOT SURGNAV_OPENIGTLINK_LIBRARY)
 endif()
 file(GLOB SURGNAV_IGTL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/igtl/*.cpp)
 add_library(surgnav_igtl ${SURGNAV_IGTL_SOURCES})
-target_include_directories(surgnav_igtl PUBLIC ${PROJECT_SOURCE_DIR}/include)
-target_include_directories(surgnav_igtl SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS} ${catkin_INCLUDE_DIRS})
-target_link_libraries(surgnav_igtl PUBLIC surgnav_ros ${SURGNAV_OPENIGTLINK_LIBRARY} pthread)
-add_dependencies(surgnav_igtl ${PROJECT_NAME}_generate_messages_cpp)
+target_include_directories(surgnav_igtl SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS})
+target_link_libraries(surgnav_igtl PUBLIC surgnav_conversions ${SURGNAV_OPENIGTLINK_LIBRARY} pthread)
 set_source_files_properties(${PROJECT_SOURCE_DIR}/src/igtl/igtl_server.cpp PROPERTIES
   INCLUDE_DIRECTORIES ${SURGNAV_ROS_POISON_DIR})
 
-# Every src/*.cpp is an executable of the same name (surgnav_node, surgnav_example, ...); the OpenIGTLink
-# bridge also links surgnav_igtl.
+# Every src/*.cpp is an executable of the same name; each links only what it uses.
 file(GLOB SURGNAV_EXECUTABLE_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 foreach(source ${SURGNAV_EXECUTABLE_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})
-  target_include_directories(${name} SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
   if(name STREQUAL "surgnav_igtl_bridge")
     target_link_libraries(${name} surgnav_igtl)
   elseif(name STREQUAL "surgnav_sim_tracker")
-    target_link_libraries(${name} surgnav_ros surgnav_sim)
-  elseif(TARGET surgnav_ros)
-    target_link_libraries(${name} surgnav_ros)
+    target_link_libraries(${name} surgnav_conversions surgnav_sim)
+  elseif(name STREQUAL "surgnav_example")
+    target_link_libraries(${name} surgnav_core)
   else()
-    target_link_libraries(${name} surgnav_core ${catkin_LIBRARIES})
+    target_link_libraries(${name} surgnav_ros)
   endif()
 endforeach()
 
 # ---------------------------------------------------------------------------------------------------
-# Tests: test/core/*.cpp is one gtest binary without ROS (same poison rule as the core);
+# Tests: core/test/*.cpp is one gtest binary without ROS (same poison rule as the core);
 # test/ros/*.test are rostests, each with the gtest source of the same name (when there is one).
 if(CATKIN_ENABLE_TESTING)
   # SURGNAV_CORE_TEST_PATTERN narrows the core test binary to some files while developing (default: all).
-  set(SURGNAV_CORE_TEST_PATTERN "*.cpp" CACHE STRING "glob of test/core files in surgnav_core_tests")
-  file(GLOB SURGNAV_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/core/${SURGNAV_CORE_TEST_PATTERN})
-  list(APPEND SURGNAV_CORE_TEST_SOURCES ${PROJECT_SOURCE_DIR}/test/core/main.cpp)
+  set(SURGNAV_CORE_TEST_PATTERN "*.cpp" CACHE STRING "glob of core/test files in surgnav_core_tests")
+  file(GLOB SURGNAV_CORE_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/core/test/${SURGNAV_CORE_TEST_PATTERN})
+  list(APPEND SURGNAV_CORE_TEST_SOURCES ${PROJECT_SOURCE_DIR}/core/test/main.cpp)
+  if(SURGNAV_CORE_EXCLUDE)
+    list(FILTER SURGNAV_CORE_TEST_SOURCES EXCLUDE REGEX "${SURGNAV_CORE_EXCLUDE}")
+  endif()
   list(REMOVE_DUPLICATES SURGNAV_CORE_TEST_SOURCES)
   catkin_add_gtest(surgnav_core_tests ${SURGNAV_CORE_TEST_SOURCES}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
@@ -143,7 +131,7 @@ if(CATKIN_ENABLE_TESTING)
 
   # test/sim/*.cpp: the simulator's scenario, without ROS.
   file(GLOB SURGNAV_SIM_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/sim/*.cpp)
-  catkin_add_gtest(surgnav_sim_tests ${SURGNAV_SIM_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+  catkin_add_gtest(surgnav_sim_tests ${SURGNAV_SIM_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/core/test/main.cpp
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
   target_include_directories(surgnav_sim_tests BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
   target_compile_definitions(surgnav_sim_tests PRIVATE SURGNAV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -152,16 +140,16 @@ if(CATKIN_ENABLE_TESTING)
   # test/ros_unit/*.cpp: one gtest binary for the ROS layer that needs no master (message conversions).
   file(GLOB SURGNAV_ROS_UNIT_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/ros_unit/*.cpp)
   if(SURGNAV_ROS_UNIT_TEST_SOURCES AND TARGET surgnav_ros)
-    catkin_add_gtest(surgnav_ros_unit_tests ${SURGNAV_ROS_UNIT_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+    catkin_add_gtest(surgnav_ros_unit_tests ${SURGNAV_ROS_UNIT_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/core/test/main.cpp
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
     target_include_directories(surgnav_ros_unit_tests SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
-    target_link_libraries(surgnav_ros_unit_tests surgnav_ros)
+    target_link_libraries(surgnav_ros_unit_tests surgnav_conversions)
   endif()
 
   # test/igtl/*.cpp: one gtest binary for the OpenIGTLink server, no ROS master (and no ROS header: poison).
   file(GLOB SURGNAV_IGTL_TEST_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/test/igtl/*.cpp)
   if(SURGNAV_IGTL_TEST_SOURCES)
-    catkin_add_gtest(surgnav_igtl_tests ${SURGNAV_IGTL_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/test/core/main.cpp
+    catkin_add_gtest(surgnav_igtl_tests ${SURGNAV_IGTL_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/core/test/main.cpp
       WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
     target_include_directories(surgnav_igtl_tests BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR})
     target_link_libraries(surgnav_igtl_tests surgnav_igtl)
@@ -226,7 +214,7 @@ endif()
 # Install space (a catkin workspace's `catkin_make install` / `catkin build` with install): libraries,
 # executables, the user-facing python tools, headers, launch files, scenes and docs. Messages and services are
 # installed by generate_messages. scripts/check_install.sh (run by make test) starts navigation.launch from it.
-install(TARGETS surgnav_core surgnav_sim surgnav_ros surgnav_igtl
+install(TARGETS surgnav_core surgnav_sim surgnav_conversions surgnav_ros surgnav_igtl
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_GLOBAL_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_GLOBAL_BIN_DESTINATION})
@@ -240,5 +228,5 @@ catkin_install_python(PROGRAMS
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 # Modules the demo and consistency scripts import from beside them (not programs).
 install(FILES scripts/demo_common.py scripts/consistency_figures.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
-install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY include/${PROJECT_NAME}/ core/include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config doc DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

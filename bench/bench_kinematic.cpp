@@ -17,7 +17,7 @@
 #include "surgnav/core/kinematic_chain.h"
 #include "surgnav/core/kinematic_edges.h"
 
-#include "../test/core/kinematic_test_helpers.h"  // the KDL chain built from the parsed joints
+#include "../core/test/kinematic_test_helpers.h"  // the KDL chain built from the parsed joints
 
 using namespace surgnav;
 

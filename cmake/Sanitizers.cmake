@@ -2,7 +2,7 @@
 # before find_package(catkin), so that every target of the project (the libraries, the tests, and the gtest
 # library catkin builds from source) is compiled with the same flags. The flags are directory compile/link
 # options, not CMAKE_CXX_FLAGS, so the configure-time checks of catkin and the find modules (try_compile) run
-# without them, and the ROS poison rule (cmake/RosPoison.cmake, include directories only) is unchanged.
+# without them, and the ROS poison rule (core/cmake/RosPoison.cmake, include directories only) is unchanged.
 #
 #   -DSURGNAV_SANITIZE=address,undefined   ASan + UBSan (any -fsanitize= list; UBSan reports are fatal)
 #   -DSURGNAV_SANITIZE=thread              TSan

@@ -3,7 +3,7 @@
 # and the consistency check `second_reference` on the relation patient_ref -> patient_ref2 that guards the tip in
 # CT: a bumped reference makes the watch pointer_tip_in_ct INCONSISTENT instead of silently wrong.
 # The watch pointer_tip_in_ct_unguarded is the same chain without the guard (what navigation would show without
-# the check; the demo plots it). Schema: include/surgnav/core/scene_config.h. Units: metres, radians, seconds.
+# the check; the demo plots it). Schema: core/include/surgnav/core/scene_config.h. Units: metres, radians, seconds.
 
 frames:
   - name: tracker            # root: the tracker's measurement frame

@@ -4,7 +4,7 @@
 #                             the device ("NDI") or the reference tool when one is configured; header.stamp = 0
 #                             while the tool is not visible (surgnav: the body is MISSING from that moment).
 # The tool names (<tool>) are those of the driver's JSON configuration: here "Reference" and "Pointer"; match
-# them to yours. Schema: include/surgnav/core/scene_config.h. Units: metres, radians, seconds.
+# them to yours. Schema: core/include/surgnav/core/scene_config.h. Units: metres, radians, seconds.
 
 frames:
   - name: ndi                      # root: the camera's measurement frame

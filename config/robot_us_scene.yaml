@@ -1,7 +1,7 @@
 # surgnav robot scene: an ultrasound probe held by a 6-joint arm (config/urdf/surgnav_arm6.urdf), beside the
 # default scene's optical tracker, patient reference and pointer. The probe is not tracked optically: its pose
 # comes from the robot's joint readings (sensor_msgs/JointState) through the URDF chain, and the arm's base is
-# registered to the tracker. Schema: include/surgnav/core/scene_config.h (key kinematic_chains: kinematic_edges.h);
+# registered to the tracker. Schema: core/include/surgnav/core/scene_config.h (key kinematic_chains: kinematic_edges.h);
 # what is propagated: doc/robot.md. Units: metres, radians, seconds (REP 103). Covariances are row-major over
 # [dx, dy, dz, drx, dry, drz] in the PARENT frame (doc/conventions.md section 3); `sigmas` are the square roots
 # of a diagonal covariance (m, m, m, rad, rad, rad).

@@ -1,4 +1,4 @@
-"""Figures of the consistency check (include/surgnav/core/consistency.h) for the bump demo and the false-alarm run:
+"""Figures of the consistency check (core/include/surgnav/core/consistency.h) for the bump demo and the false-alarm run:
 the chi-square tail with 6 degrees of freedom, the smallest detectable change of a check, alarm episodes.
 
 Units: m, rad. Covariances are 6x6 over [dx dy dz drx dry drz] in frame_a (the message convention).

@@ -1,4 +1,4 @@
-// libFuzzer target: the calibration file parser (include/surgnav/core/calibration_file.h) on arbitrary text.
+// libFuzzer target: the calibration file parser (core/include/surgnav/core/calibration_file.h) on arbitrary text.
 //
 // Invariants (a violation aborts: a finding):
 // - parseCalibration(text, "fuzz") returns or throws a surgnav::Error (ConfigError); nothing else escapes,

@@ -1,4 +1,4 @@
-// libFuzzer target: the scene parser (include/surgnav/core/scene_config.h) on arbitrary text.
+// libFuzzer target: the scene parser (core/include/surgnav/core/scene_config.h) on arbitrary text.
 //
 // Invariants (a violation aborts: a finding):
 // - parseSceneConfig(text, "fuzz") returns or throws a surgnav::Error (ConfigError for a bad scene); nothing

@@ -1,5 +1,5 @@
 # surgnav default scene: an optical tracker (NDI Polaris class) with a patient reference, a pointer and an
-# ultrasound probe. Schema: include/surgnav/core/scene_config.h. Units: metres, radians, seconds (REP 103).
+# ultrasound probe. Schema: core/include/surgnav/core/scene_config.h. Units: metres, radians, seconds (REP 103).
 # Covariances are row-major over [dx, dy, dz, drx, dry, drz], dt and dtheta in the PARENT frame
 # (CONVENTIONS.md section 3); `sigmas` gives the square roots of a diagonal covariance (m, m, m, rad, rad, rad).
 

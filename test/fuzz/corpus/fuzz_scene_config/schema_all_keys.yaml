@@ -1,4 +1,4 @@
-# Fuzz seed: every key of the scene schema (include/surgnav/core/scene_config.h) at least once.
+# Fuzz seed: every key of the scene schema (core/include/surgnav/core/scene_config.h) at least once.
 frames:
   - tracker
   - name: world

@@ -1,5 +1,5 @@
 // Scene structure and value checks shared by the parser (scene_config.cpp) and validateSceneConfig
-// (internal to src/core).
+// (internal to core/src).
 #pragma once
 
 #include <string>

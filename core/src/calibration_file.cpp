@@ -236,7 +236,7 @@ std::string serializeCalibration(const CalibrationData& data) {
   // Version 1 unless there are relations (so files without consistency checks stay readable by older builds).
   const int version = data.relations.empty() ? 1 : 2;
   std::ostringstream o;
-  o << "# surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h).\n"
+  o << "# surgnav calibration file (written by surgnav; see core/include/surgnav/core/calibration_file.h).\n"
     << "# Static edges T_parent_child: translation m, rotation quaternion x y z w, covariance row-major over\n"
     << "# [dx dy dz drx dry drz] with dt, dtheta in the parent frame (m^2, rad^2). Edit only with care: the\n"
     << "# checksum covers every byte above it (write `checksum: none` to skip it for a hand-edited file).\n"

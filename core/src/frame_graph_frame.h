@@ -1,4 +1,4 @@
-// The frame graph's per-frame record (internal to src/core/frame_graph*.cpp).
+// The frame graph's per-frame record (internal to core/src/frame_graph*.cpp).
 #pragma once
 
 #include <atomic>

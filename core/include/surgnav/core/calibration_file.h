@@ -3,7 +3,7 @@
 // A YAML file of static edges T_parent_child with covariance and provenance, written atomically and never
 // lost on a crash:
 //
-//   # surgnav calibration file (written by surgnav; see include/surgnav/core/calibration_file.h)
+//   # surgnav calibration file (written by surgnav; see core/include/surgnav/core/calibration_file.h)
 //   format: surgnav_calibration
 //   version: 1
 //   saved: "2024-05-01T12:00:00Z"            # ISO 8601 UTC
