@@ -86,8 +86,7 @@ void oursThroughTheGraph(benchmark::State& state) {
   FrameGraphConfig graph_config;
   graph_config.memoize_lookups = false;
   FrameGraph graph(graph_config);
-  graph.addStatic("tracker", "base_link", expSO3(Vec3(0.0, 0.0, 1.2)), Vec3(0.5, -0.2, -1.0),
-                  Mat6::Identity() * 1e-8);
+  graph.addStatic(StaticEdge::measured("tracker", "base_link", expSO3(Vec3(0.0, 0.0, 1.2)), Vec3(0.5, -0.2, -1.0), Mat6::Identity() * 1e-8));
   BufferRules rules;
   rules.max_age = 1e6;
   auto edges = std::make_shared<KinematicChainEdges>(config, rules);

@@ -52,8 +52,8 @@ struct OurScene {
     cfg.default_covariance = diagCov(2.5e-4, 1e-3);
     graph.setTracked("tracker", "patient_ref", cfg);
     graph.setTracked("tracker", "pointer", cfg);
-    graph.addStatic("patient_ref", "ct", kPatientRefCt.R, kPatientRefCt.t, diagCov(5e-4, 2e-3));
-    graph.addStatic("pointer", "pointer_tip", kPointerTip.R, kPointerTip.t, diagCov(2e-4, 0.0));
+    graph.addStatic(StaticEdge::measured("patient_ref", "ct", kPatientRefCt.R, kPatientRefCt.t, diagCov(5e-4, 2e-3)));
+    graph.addStatic(StaticEdge::measured("pointer", "pointer_tip", kPointerTip.R, kPointerTip.t, diagCov(2e-4, 0.0)));
     for (int k = 0; k < kSamples; ++k) insert(kStart + k / kRate);
   }
   void insert(double t) {

@@ -47,8 +47,8 @@ BoundedErrorResult boundedErrorAnalysis(const std::vector<Vec3>& b, const std::v
   P.fle_rms = 0.0;
   const RegistrationResult reg = registerPoints(P);  // validates, refuses degenerate layouts
   BoundedErrorResult a;
-  a.R = reg.T_fixed_moving.rotation();
-  a.t = reg.T_fixed_moving.translation();
+  a.T_tracker_body.R = reg.T_fixed_moving.rotation();
+  a.T_tracker_body.t = reg.T_fixed_moving.translation();
   const std::size_t n = b.size();
   Mat6 M = Mat6::Zero();
   std::vector<Mat36> A(n);
@@ -66,23 +66,23 @@ BoundedErrorResult boundedErrorAnalysis(const std::vector<Vec3>& b, const std::v
   a.sensitivity.resize(6, (with_beta ? 6 : 3) * static_cast<Eigen::Index>(n));
   for (std::size_t k = 0; k < n; ++k) {
     const Eigen::Matrix<double, 6, 3> MA = Minv * A[k].transpose();
-    a.sensitivity.middleCols<3>(3 * k) = MA * a.R.transpose();
+    a.sensitivity.middleCols<3>(3 * k) = MA * a.T_tracker_body.R.transpose();
     if (with_beta) a.sensitivity.middleCols<3>(3 * (n + k)) = -MA;
   }
   Eigen::Matrix<double, 3, 6> G = Eigen::Matrix<double, 3, 6>::Zero();
-  G.leftCols<3>() = a.R;
+  G.leftCols<3>() = a.T_tracker_body.R;
   a.rotation = boundedWorstCase(G, a, eps, beta);
   G.setZero();
   G.leftCols<3>().setIdentity();
   a.rotation_body = boundedWorstCase(G, a, eps, beta);
   G.setZero();
-  G.rightCols<3>() = a.R;
+  G.rightCols<3>() = a.T_tracker_body.R;
   a.translation = boundedWorstCase(G, a, eps, beta);
   a.message_bounds << a.translation.axes, a.rotation.axes;
   for (const Vec3& q : tips) {
-    G.leftCols<3>() = -a.R * skew(q);
-    G.rightCols<3>() = a.R;
-    a.tips_tracker.push_back(a.R * q + a.t);
+    G.leftCols<3>() = -a.T_tracker_body.R * skew(q);
+    G.rightCols<3>() = a.T_tracker_body.R;
+    a.tips_tracker.push_back(a.T_tracker_body.R * q + a.T_tracker_body.t);
     a.tips.push_back(boundedWorstCase(G, a, eps, beta));
   }
   return a;

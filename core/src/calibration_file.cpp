@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/format.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/core/yaml_reader.h"
@@ -33,12 +34,8 @@ const char* const kChecksumKey = "checksum:";
 
 std::mutex g_save_mutex;
 
-std::string fmt(double x) {
-  std::ostringstream o;
-  o.precision(17);
-  o << x;
-  return o.str();
-}
+/// A double that reads back exactly.
+std::string fmt(double x) { return surgnav::fmt(x, 17); }
 
 std::string quoted(const std::string& s) {
   YAML::Emitter e;
@@ -101,11 +98,6 @@ void validateEntry(const StaticEdge& e, const std::string& where, const YamlRead
   checkText(e.provenance.date, "provenance date");
   checkText(e.provenance.method, "provenance method");
   checkText(e.provenance.note, "provenance note");
-  try {
-    checkStaticEdgeValues(e);
-  } catch (const InvalidInputError& ex) {
-    in.fail(name, ex.what(), at);
-  }
   const auto& p = e.provenance;
   if (p.samples < 0) in.fail(name, "provenance samples must be >= 0", at);
   if (!std::isfinite(p.residual) || p.residual < 0.0) in.fail(name, "provenance residual must be finite and >= 0 m", at);
@@ -197,15 +189,16 @@ namespace {
 
 // One edge in the file's layout (entries and relations share it), two-space list indentation.
 void writeEdge(std::ostringstream& o, const StaticEdge& e, const std::string* name) {
-  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation));
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation()));
+  const Mat6 C = e.covariance();
   std::vector<double> cov(36);
   for (int r = 0; r < 6; ++r)
-    for (int c = 0; c < 6; ++c) cov[6 * r + c] = e.covariance(r, c);
+    for (int c = 0; c < 6; ++c) cov[6 * r + c] = C(r, c);
   o << "  - ";
   if (name) o << "name: " << quoted(*name) << "\n    ";
   o << "parent: " << quoted(e.parent) << "\n"
     << "    child: " << quoted(e.child) << "\n"
-    << "    translation: " << flowList(e.translation.data(), e.translation.data() + 3) << "\n"
+    << "    translation: " << flowList(e.translation().data(), e.translation().data() + 3) << "\n"
     << "    rotation: " << flowList(q.data(), q.data() + 4) << "\n"
     << "    covariance: " << flowList(cov.begin(), cov.end()) << "\n";
   if (e.bounds) o << "    bounds: " << flowList(e.bounds->data(), e.bounds->data() + 6) << "\n";
@@ -303,24 +296,31 @@ std::pair<StaticEdge, std::string> parseEdge(const YamlReader& in, const YAML::N
     required.push_back("name");
   }
   in.checkKeys(n, what, keys, required);
-  StaticEdge e;
-  e.parent = in.string(n, "parent", what, true);
-  e.child = in.string(n, "child", what, true);
+  const std::string parent = in.string(n, "parent", what, true);
+  const std::string child = in.string(n, "child", what, true);
   if (named) *name_out = in.string(n, "name", what, true);
-  what += " '" + (named ? *name_out + "' (" : "") + e.parent + " -> " + e.child + (named ? ")" : "'");
-  e.translation = in.vec3(n, "translation", what, Vec3::Zero());
+  what += " '" + (named ? *name_out + "' (" : "") + parent + " -> " + child + (named ? ")" : "'");
+  const Vec3 t = in.vec3(n, "translation", what, Vec3::Zero());
   const auto q = in.numbers(n["rotation"], "rotation (x y z w)", what, 4);
   const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
   if (std::abs(quat.norm() - 1.0) > kFileQuaternionTolerance) {
     in.fail(what, "rotation quaternion is not unit (norm " + fmt(quat.norm()) + ")", n["rotation"]);
   }
-  e.rotation = quat.normalized().toRotationMatrix();
   const auto c = in.numbers(n["covariance"], "covariance", what, 36);
+  Mat6 C;
   for (int r = 0; r < 6; ++r)
-    for (int k = 0; k < 6; ++k) e.covariance(r, k) = c[6 * r + k];
+    for (int k = 0; k < 6; ++k) C(r, k) = c[6 * r + k];
+  std::optional<Vec6> bounds;
   if (YamlReader::has(n, "bounds")) {
     const auto b = in.numbers(n["bounds"], "bounds", what, 6);
-    e.bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
+    bounds = Vec6(Eigen::Map<const Vec6>(b.data()));
+  }
+  // The file does not know the scene's bound_sigmas: the write path normalises the edge to it when applying.
+  StaticEdge e;
+  try {
+    e = StaticEdge::measured(parent, child, quat.normalized().toRotationMatrix(), t, C, bounds);
+  } catch (const InvalidInputError& ex) {
+    in.fail(what, ex.what(), n);
   }
   const YAML::Node p = n["provenance"];
   const std::string pw = what + ": provenance";

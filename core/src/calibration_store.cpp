@@ -10,6 +10,7 @@
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_name.h"
+#include "surgnav/core/tree_rules.h"
 #include "surgnav/core/rotation.h"
 
 namespace surgnav {
@@ -45,10 +46,10 @@ std::string jsonNumbers(const double* v, int n) {
 
 std::string jsonEdge(const StaticEdge* e) {
   if (!e) return "null";
-  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e->rotation));
-  const Vec6 sigma = e->covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+  const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e->rotation()));
+  const Vec6 sigma = e->covariance().diagonal().cwiseMax(0.0).cwiseSqrt();
   return "{\"parent\": " + jsonString(e->parent) + ", \"child\": " + jsonString(e->child) +
-         ", \"translation\": " + jsonNumbers(e->translation.data(), 3) + ", \"rotation_xyzw\": " +
+         ", \"translation\": " + jsonNumbers(e->translation().data(), 3) + ", \"rotation_xyzw\": " +
          jsonNumbers(q.data(), 4) + ", \"sigmas\": " + jsonNumbers(sigma.data(), 6) +
          ", \"method\": " + jsonString(e->provenance.method) + ", \"date\": " + jsonString(e->provenance.date) + "}";
 }
@@ -148,11 +149,6 @@ void CalibrationStore::validateLocked(const StaticEdge& edge, bool store, bool c
   checkFrameName(edge.child, "child_frame");
   if (edge.parent == edge.child) throw TreeStructureError(what + ": a frame cannot be its own parent");
   if (edge.placeholder) throw InvalidInputError(what + ": a placeholder cannot be written");
-  try {
-    (void)UncertainTransform::fromMessage(edge.rotation, edge.translation, edge.covariance, edge.bounds);
-  } catch (const InvalidInputError& e) {
-    throw InvalidInputError(what + ": " + e.what());
-  }
   if (check_lock && locked_) {
     throw ConfigError(what + ": refused, the node is locked (write-protected; ~lock with data: false unlocks it)");
   }
@@ -172,20 +168,17 @@ void CalibrationStore::validateLocked(const StaticEdge& edge, bool store, bool c
       throw TreeStructureError(what + ": '" + edge.child + "' is a root of the scene: it gets no parent (declare the "
                                "edge in the scene, as a placeholder, to register it at run time)");
     }
-    if (kind == EdgeKind::Static || kind == EdgeKind::Placeholder) {
-      const std::string current = graph_.parentOf(edge.child);
-      if (current != edge.parent) {
-        throw TreeStructureError(what + " would give '" + edge.child + "' a second parent (it already has '" + current +
-                                 "'" + (kind == EdgeKind::Placeholder ? ", as a placeholder" : "") +
-                                 "); an edge is replaced only under its own parent");
+    try {
+      checkTreeEdge(edge.parent, edge.child, [this](const std::string& f) {
+        return graph_.hasFrame(f) ? graph_.parentOf(f) : std::string();
+      });
+    } catch (const TreeStructureError& e) {
+      std::string message = e.what();
+      if (message.find("second parent") != std::string::npos) {
+        message += std::string(kind == EdgeKind::Placeholder ? " (its edge is a placeholder)" : "") +
+                   ": an edge is replaced only under its own parent";
       }
-    }
-    // A loop: the parent is the child or one of its descendants.
-    for (std::string a = edge.parent; !a.empty(); a = graph_.parentOf(a)) {
-      if (a == edge.child) {
-        throw TreeStructureError(what + " would close a loop: '" + edge.child + "' is an ancestor of '" +
-                                 edge.parent + "'");
-      }
+      throw TreeStructureError(message);
     }
   }
   if (store) {
@@ -201,7 +194,8 @@ void CalibrationStore::validateLocked(const StaticEdge& edge, bool store, bool c
 }
 
 void CalibrationStore::applyLocked(const StaticEdge& edge) {
-  StaticEdge e = edge;
+  // As a restart loads it (calibration_file.h keeps R, t, the covariance and the bounds).
+  StaticEdge e = normalized(edge, scene_.bound_sigmas);
   e.placeholder = false;
   const EdgeKind kind = graph_.hasFrame(e.child) ? graph_.edgeKind(e.child) : EdgeKind::None;
   if (kind == EdgeKind::Static || kind == EdgeKind::Placeholder) {
@@ -314,12 +308,6 @@ WriteResult CalibrationStore::writeRelation(const std::string& caller, const Sto
   if (locked_) return finish(false, what + ": refused, the node is locked (write-protected)");
   if (path_.empty()) {
     return finish(false, what + ": no calibration file is configured: a relation is only kept when it is persisted");
-  }
-  try {
-    (void)UncertainTransform::fromMessage(relation.relation.rotation, relation.relation.translation,
-                                          relation.relation.covariance, relation.relation.bounds);
-  } catch (const InvalidInputError& e) {
-    return finish(false, what + ": " + e.what());
   }
   CalibrationData candidate = data_;
   candidate.upsertRelation(relation);

@@ -25,9 +25,8 @@ std::size_t ConsistencyMonitor::find(const std::string& name) const {
 void ConsistencyMonitor::setExpected(const std::string& name, const StaticEdge& r) {
   const std::size_t i = find(name);
   if (i == states_.size()) return;
-  const UncertainTransform T = UncertainTransform::fromMessage(r.rotation, r.translation, r.covariance, r.bounds);
   std::lock_guard<std::mutex> lock(mutex_);
-  expected_[i] = T;
+  expected_[i] = r.transform();
 }
 
 bool ConsistencyMonitor::dependsOn(std::size_t i, FrameId frame) const {

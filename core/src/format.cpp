@@ -22,4 +22,6 @@ std::string toString(Stamp t) {
   return (ns < 0 && sec == 0 ? "-" : "") + std::to_string(sec) + "." + frac;
 }
 
+std::ostream& operator<<(std::ostream& out, Stamp t) { return out << toString(t); }
+
 }  // namespace surgnav

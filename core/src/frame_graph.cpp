@@ -10,6 +10,7 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_name.h"
 #include "surgnav/core/rotation.h"
+#include "surgnav/core/tree_rules.h"
 
 namespace surgnav {
 
@@ -20,8 +21,8 @@ std::atomic<std::uint64_t> g_next_graph_serial{1};
 
 
 void checkStamp(Stamp stamp, const std::string& body) {
-  if (!std::isfinite(stamp)) {
-    throw InvalidInputError("tracked sample of '" + body + "': stamp is not finite (" + fmtTime(stamp) + ")");
+  if (!stamp.valid()) {
+    throw InvalidInputError("tracked sample of '" + body + "': stamp is not finite or out of range");
   }
 }
 
@@ -31,18 +32,19 @@ void checkTrackedConfig(const std::string& edge, const TrackedEdgeConfig& config
       throw InvalidInputError(edge + field + " must be finite and > 0, got " + fmtTime(v));
     }
   };
-  positive(config.max_age, "max_age");
-  positive(config.buffer_duration, "buffer_duration");
-  positive(config.max_interpolation_gap, "max_interpolation_gap");
+  const BufferRules& r = config.rules;
+  positive(r.max_age, "max_age");
+  positive(r.buffer_duration, "buffer_duration");
+  positive(r.max_interpolation_gap, "max_interpolation_gap");
   positive(config.max_rotation_warning, "max_rotation_warning");
-  if (!(std::isfinite(config.extrapolation_tolerance) && config.extrapolation_tolerance >= 0.0)) {
+  if (!(std::isfinite(r.extrapolation_tolerance) && r.extrapolation_tolerance >= 0.0)) {
     throw InvalidInputError(edge + "extrapolation_tolerance must be finite and >= 0, got " +
-                            fmtTime(config.extrapolation_tolerance));
+                            fmtTime(r.extrapolation_tolerance));
   }
-  if (config.max_samples < 2 || config.max_samples > kMaxBufferSamples) {
+  if (r.max_samples < 2 || r.max_samples > kMaxBufferSamples) {
     // The upper limit: the ring's storage is reserved in one block at the first sample (tracked_buffer.h).
     throw InvalidInputError(edge + "max_samples must be in [2, " + std::to_string(kMaxBufferSamples) + "], got " +
-                            std::to_string(config.max_samples));
+                            std::to_string(r.max_samples));
   }
   try {
     checkCovariance(config.default_covariance, "default_covariance");
@@ -138,21 +140,15 @@ std::string FrameGraph::frameName(FrameId id) const {
 }
 
 void FrameGraph::checkTreeEdgeLocked(FrameId parent, FrameId child) const {
-  const std::string& p = frames_[parent]->name;
-  const std::string& c = frames_[child]->name;
-  if (parent == child) throw TreeStructureError("edge '" + p + "' -> '" + c + "' would connect a frame to itself");
-  // A loop: parent is child or one of child's descendants, i.e. child is an ancestor of parent.
-  for (FrameId a = frames_[parent]->parent; a != kNoFrame; a = frames_[a]->parent) {
-    if (a == child) {
-      throw TreeStructureError("edge '" + p + "' -> '" + c + "' would close a loop: '" + c +
-                               "' is already an ancestor of '" + p + "'");
-    }
-  }
+  checkTreeEdge(frames_[parent]->name, frames_[child]->name, [this](const std::string& name) {
+    const FrameId id = findFrameLocked(name);
+    return id == kNoFrame || frames_[id]->parent == kNoFrame ? std::string() : frames_[frames_[id]->parent]->name;
+  });
 }
 
-void FrameGraph::setStaticImpl(const StaticEdge& description, const UncertainTransform& T, bool replace) {
-  const std::string& parent = description.parent;
-  const std::string& child = description.child;
+void FrameGraph::setStaticImpl(const StaticEdge& edge, bool replace) {
+  const std::string& parent = edge.parent;
+  const std::string& child = edge.child;
   checkFrameName(parent, "parent");
   checkFrameName(child, "child");
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
@@ -160,83 +156,44 @@ void FrameGraph::setStaticImpl(const StaticEdge& description, const UncertainTra
   const FrameId p = getOrAddFrameLocked(parent);
   const FrameId c = getOrAddFrameLocked(child);
   Frame& fc = *frames_[c];
+  const EdgeKind kind = fc.kind();
   if (replace) {
-    if (fc.kind == EdgeKind::None) {
+    if (kind == EdgeKind::None) {
       throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child +
                                "' has no parent edge (use addStatic)");
     }
-    if (fc.kind == EdgeKind::Tracked || fc.kind == EdgeKind::Joint) {
+    if (kind == EdgeKind::Tracked || kind == EdgeKind::Joint) {
       throw TreeStructureError("cannot replace the edge '" + parent + "' -> '" + child + "': '" + child + "' is " +
-                               (fc.kind == EdgeKind::Tracked ? "tracked" : "a robot joint's child") + " from '" +
+                               (kind == EdgeKind::Tracked ? "tracked" : "a robot joint's child") + " from '" +
                                frames_[fc.parent]->name + "' (the " +
-                               (fc.kind == EdgeKind::Tracked ? "tracker" : "robot") + " owns it)");
+                               (kind == EdgeKind::Tracked ? "tracker" : "robot") + " owns it)");
     }
-  } else if (fc.kind != EdgeKind::None) {
-    throw TreeStructureError("edge '" + parent + "' -> '" + child + "' would give '" + child +
-                             "' a second parent (it already has '" + frames_[fc.parent]->name + "')");
+    // A replacement may move the edge under another parent: only the loop rule applies.
+    const FrameId previous = fc.parent;
+    fc.parent = kNoFrame;
+    try {
+      checkTreeEdgeLocked(p, c);
+    } catch (...) {
+      fc.parent = previous;
+      throw;
+    }
+  } else {
+    if (kind != EdgeKind::None) {
+      throw TreeStructureError("edge '" + parent + "' -> '" + child + "' would give '" + child +
+                               "' a second parent (frame '" + child + "' already has parent '" +
+                               frames_[fc.parent]->name + "')");
+    }
+    checkTreeEdgeLocked(p, c);
   }
-  checkTreeEdgeLocked(p, c);
   fc.parent = p;
-  fc.kind = description.placeholder ? EdgeKind::Placeholder : EdgeKind::Static;
-  fc.T_static = T;
-  fc.description = description;
-  fc.tracked.reset();
-  fc.joint.reset();
+  fc.edge = std::make_unique<StaticEdgeSource>(edge);
+  fc.tracked = nullptr;
   bumpVersion();
 }
 
-namespace {
-// The transform of a static edge description, validated; the error names the edge.
-UncertainTransform validatedStaticEdge(const StaticEdge& e, double bound_sigmas) {
-  try {
-    return UncertainTransform::fromMessage(e.rotation, e.translation, e.covariance, e.bounds, bound_sigmas);
-  } catch (const InvalidInputError& ex) {
-    throw InvalidInputError("static edge " + e.name() + ": " + ex.what());
-  }
-}
+void FrameGraph::addStatic(const StaticEdge& edge) { setStaticImpl(edge, false); }
 
-StaticEdge describe(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                    const Mat6& covariance, const std::optional<Vec6>& bounds, const Provenance& provenance) {
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = R;
-  e.translation = t;
-  e.covariance = covariance;
-  e.bounds = bounds;
-  e.provenance = provenance;
-  return e;
-}
-}  // namespace
-
-void FrameGraph::addStatic(const StaticEdge& edge) {
-  setStaticImpl(edge, validatedStaticEdge(edge, config_.bound_sigmas), false);
-}
-
-void FrameGraph::replaceStatic(const StaticEdge& edge) {
-  setStaticImpl(edge, validatedStaticEdge(edge, config_.bound_sigmas), true);
-}
-
-void FrameGraph::addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                           const Provenance& provenance) {
-  setStaticImpl(makeStaticEdge(parent, child, T, provenance), T, false);
-}
-
-void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                               const Provenance& provenance) {
-  setStaticImpl(makeStaticEdge(parent, child, T, provenance), T, true);
-}
-
-void FrameGraph::addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                           const Mat6& covariance, const std::optional<Vec6>& bounds, const Provenance& provenance) {
-  addStatic(describe(parent, child, R, t, covariance, bounds, provenance));
-}
-
-void FrameGraph::replaceStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                               const Mat6& covariance, const std::optional<Vec6>& bounds,
-                               const Provenance& provenance) {
-  replaceStatic(describe(parent, child, R, t, covariance, bounds, provenance));
-}
+void FrameGraph::replaceStatic(const StaticEdge& edge) { setStaticImpl(edge, true); }
 
 void FrameGraph::setTracked(const std::string& tracker, const std::string& body, const TrackedEdgeConfig& config) {
   checkFrameName(tracker, "tracker");
@@ -246,44 +203,41 @@ void FrameGraph::setTracked(const std::string& tracker, const std::string& body,
   const FrameId p = getOrAddFrameLocked(tracker);
   const FrameId c = getOrAddFrameLocked(body);
   Frame& fc = *frames_[c];
-  if (fc.kind == EdgeKind::Static || fc.kind == EdgeKind::Placeholder || fc.kind == EdgeKind::Joint) {
+  const EdgeKind kind = fc.kind();
+  if (kind == EdgeKind::Static || kind == EdgeKind::Placeholder || kind == EdgeKind::Joint) {
     throw TreeStructureError("cannot track '" + body + "' from '" + tracker + "': it has a " +
-                             (fc.kind == EdgeKind::Joint ? "joint" : "static") + " edge from '" +
+                             (kind == EdgeKind::Joint ? "joint" : "static") + " edge from '" +
                              frames_[fc.parent]->name + "' (remove it first)");
-  }
-  if (fc.kind == EdgeKind::Tracked && fc.parent != p) {
-    throw TreeStructureError("tracked edge '" + tracker + "' -> '" + body + "' would give '" + body +
-                             "' a second parent (it is tracked from '" + frames_[fc.parent]->name + "')");
   }
   checkTreeEdgeLocked(p, c);
   if (fc.tracked) {
-    fc.tracked->reconfigure(config);
+    fc.tracked->buffer().reconfigure(config);  // the samples are kept
   } else {
-    fc.tracked = std::make_unique<TrackedPoseBuffer>(config);
+    auto source = std::make_unique<TrackedEdgeSource>(config);
+    fc.tracked = source.get();
+    fc.edge = std::move(source);
   }
   fc.parent = p;
-  fc.kind = EdgeKind::Tracked;
   bumpVersion();
 }
 
-void FrameGraph::setJoint(const std::string& parent, const std::string& child, std::shared_ptr<JointEdgeSource> source,
+void FrameGraph::setJoint(const std::string& parent, const std::string& child, std::shared_ptr<JointReadings> readings,
                           std::size_t index) {
   checkFrameName(parent, "joint parent link");
   checkFrameName(child, "joint child link");
-  if (!source) throw InvalidInputError("joint edge '" + parent + "' -> '" + child + "': no joint source");
+  if (!readings) throw InvalidInputError("joint edge '" + parent + "' -> '" + child + "': no joint readings");
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId p = getOrAddFrameLocked(parent);
   const FrameId c = getOrAddFrameLocked(child);
   Frame& fc = *frames_[c];
-  if (fc.kind != EdgeKind::None && !(fc.kind == EdgeKind::Joint && fc.parent == p)) {
+  if (fc.kind() != EdgeKind::None && fc.kind() != EdgeKind::Joint) {
     throw TreeStructureError("joint edge '" + parent + "' -> '" + child + "' would give '" + child +
                              "' a second parent (it already has '" + frames_[fc.parent]->name + "')");
   }
   checkTreeEdgeLocked(p, c);
   fc.parent = p;
-  fc.kind = EdgeKind::Joint;
-  fc.joint = std::move(source);
-  fc.joint_index = index;
+  fc.edge = std::make_unique<JointEdgeSource>(std::move(readings), index);
+  fc.tracked = nullptr;
   bumpVersion();
 }
 
@@ -295,11 +249,8 @@ void FrameGraph::removeEdge(const std::string& parent, const std::string& child)
   }
   Frame& fc = *frames_[c];
   fc.parent = kNoFrame;
-  fc.kind = EdgeKind::None;
-  fc.T_static = UncertainTransform();
-  fc.description = StaticEdge();
-  fc.tracked.reset();
-  fc.joint.reset();
+  fc.edge.reset();
+  fc.tracked = nullptr;
   bumpVersion();
 }
 
@@ -320,8 +271,7 @@ bool FrameGraph::advanceClock(Stamp stamp) {
 
 void FrameGraph::clearBuffersLocked(Stamp new_now) {
   for (auto& f : frames_) {
-    if (f->tracked) f->tracked->clear();
-    if (f->joint) f->joint->clear();  // a chain's joints share one buffer: clearing it twice is harmless
+    if (f->edge) f->edge->clear();
   }
   now_.store(new_now, std::memory_order_release);
   time_jumps_.fetch_add(1, std::memory_order_relaxed);
@@ -329,7 +279,7 @@ void FrameGraph::clearBuffersLocked(Stamp new_now) {
 }
 
 InsertResult FrameGraph::setCurrentTime(Stamp now) {
-  if (!std::isfinite(now)) throw InvalidInputError("current time is not finite (" + fmtTime(now) + ")");
+  if (!now.valid()) throw InvalidInputError("current time is not finite or out of range");
   if (config_.external_clock) {
     // The clock is the caller's: it may move back by less than the tolerance (a slower clock source).
     const Stamp current = now_.load(std::memory_order_acquire);
@@ -354,7 +304,7 @@ InsertResult FrameGraph::setCurrentTime(Stamp now) {
 InsertResult FrameGraph::admitStamp(Stamp stamp) {
   if (config_.external_clock) {
     const Stamp current = now();
-    return (current > 0.0 && stamp > current + config_.future_tolerance) ? InsertResult::RejectedFuture
+    return (current > Stamp() && stamp > current + config_.future_tolerance) ? InsertResult::RejectedFuture
                                                                          : InsertResult::Inserted;
   }
   advanceClock(stamp);  // a lagging sample never clears the others: only setCurrentTime decides a jump
@@ -367,10 +317,10 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
   const FrameId c = findFrameLocked(body);
   if (c == kNoFrame) throw UnknownFrameError("tracked sample for unknown frame '" + body + "'");
   Frame& f = *frames_[c];
-  if (f.kind != EdgeKind::Tracked) {
+  if (!f.tracked) {
     throw TreeStructureError("tracked sample for '" + body + "', which has no tracked edge (declare it with setTracked)");
   }
-  TrackedPoseBuffer& b = *f.tracked;
+  TrackedPoseBuffer& b = f.tracked->buffer();
   if (sample.valid) {
     if (!check_covariance) {
       sample.covariance = b.config().default_covariance;
@@ -387,7 +337,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sam
     if (!sample.valid) {
       sample.stamp = now();  // a lost report is never refused: the body is lost now
     } else {
-      f.rejected_future.fetch_add(1, std::memory_order_relaxed);
+      f.tracked->rejected_future.fetch_add(1, std::memory_order_relaxed);
       return InsertResult::RejectedFuture;
     }
   }
@@ -415,9 +365,8 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
   TrackedSample s;
   s.stamp = stamp;
   s.valid = true;
-  s.R = R;
+  s.pose = RigidPose{R, t};
   s.q = Quat(R).normalized();
-  s.t = t;
   if (covariance) s.covariance = *covariance;
   return insertSample(body, s, covariance.has_value(), covariance_validated);
 }
@@ -443,10 +392,16 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
   s.stamp = stamp;
   s.valid = true;
   s.q = q.normalized();
-  s.R = s.q.toRotationMatrix();
-  s.t = t;
+  s.pose = RigidPose{s.q.toRotationMatrix(), t};
   if (covariance) s.covariance = *covariance;
   return insertSample(body, s, covariance.has_value(), covariance_validated);
+}
+
+InsertResult FrameGraph::addCheckedSample(const std::string& body, TrackedSample sample, bool covariance_given,
+                                          bool covariance_validated) {
+  checkStamp(sample.stamp, body);
+  sample.valid = true;
+  return insertSample(body, sample, covariance_given, covariance_validated);
 }
 
 InsertResult FrameGraph::markMissing(const std::string& body, Stamp stamp) {
@@ -461,7 +416,7 @@ std::uint64_t FrameGraph::repeatedStamps() const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   std::uint64_t n = 0;
   for (const auto& f : frames_) {
-    if (f->tracked) n += f->tracked->buffer().counters().repeated_stamps;
+    if (f->tracked) n += f->tracked->buffer().buffer().counters().repeated_stamps;
   }
   return n;
 }

@@ -1,11 +1,10 @@
 // The frame graph's per-frame record (internal to core/src/frame_graph*.cpp).
 #pragma once
 
-#include <atomic>
 #include <memory>
-#include <sstream>
 #include <string>
 
+#include "surgnav/core/format.h"
 #include "surgnav/core/frame_graph.h"
 
 namespace surgnav {
@@ -13,32 +12,20 @@ namespace surgnav {
 struct FrameGraph::Frame {
   std::string name;
   FrameId parent = kNoFrame;
-  EdgeKind kind = EdgeKind::None;
-  // Static or placeholder edge parent -> this frame: the transform used in chains and its description.
-  UncertainTransform T_static;
-  StaticEdge description;
-  // Tracked edge parent -> this frame (kept across reconfiguration; reset when the edge is removed).
-  std::unique_ptr<TrackedPoseBuffer> tracked;
-  std::atomic<std::uint64_t> rejected_future{0};
-  // Joint edge parent -> this frame.
-  std::shared_ptr<JointEdgeSource> joint;
-  std::size_t joint_index = 0;
+  /// The edge parent -> this frame (none for a root).
+  std::unique_ptr<EdgeSource> edge;
+  /// The same edge when it is tracked (the tracker input inserts into it), else null.
+  TrackedEdgeSource* tracked = nullptr;
 
-  bool buffered() const {
-    return kind == EdgeKind::Tracked || (kind == EdgeKind::Joint && joint->timeDependent(joint_index));
-  }
-  bool newestStamp(Stamp& out) const {
-    return kind == EdgeKind::Tracked ? tracked->buffer().newestStamp(out) : joint->newestStamp(out);
-  }
+  EdgeKind kind() const { return edge ? edge->kind() : EdgeKind::None; }
+  bool buffered() const { return edge && edge->timeDependent(); }
+  /// The static or placeholder edge (kind() Static or Placeholder only).
+  const StaticEdge& staticEdge() const { return static_cast<const StaticEdgeSource&>(*edge).edge(); }
 };
 
-/// A stamp or duration for a message (15 significant digits: microseconds at Unix times).
-inline std::string fmtTime(double t) {
-  std::ostringstream s;
-  s.precision(15);
-  s << t;
-  return s.str();
-}
+/// A stamp or duration for a message (15 significant digits).
+inline std::string fmtTime(double t) { return fmt(t, 15); }
+inline std::string fmtTime(Stamp t) { return toString(t); }
 
 /// The lookup status of a buffer evaluation.
 inline LookupStatus toLookupStatus(BufferStatus s) {

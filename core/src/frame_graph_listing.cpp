@@ -17,18 +17,16 @@ std::vector<FrameInfo> FrameGraph::listFrames() const {
   for (const auto& f : frames_) {
     FrameInfo info;
     info.name = f->name;
-    info.kind = f->kind;
+    info.kind = f->kind();
     if (f->parent != kNoFrame) info.parent = frames_[f->parent]->name;
-    if (f->kind == EdgeKind::Static || f->kind == EdgeKind::Placeholder) {
-      info.provenance = f->description.provenance;
-      if (f->kind == EdgeKind::Placeholder) info.status = LookupStatus::Uncalibrated;
-    } else if (f->kind == EdgeKind::Tracked || f->kind == EdgeKind::Joint) {
+    if (info.kind == EdgeKind::Static || info.kind == EdgeKind::Placeholder) {
+      info.provenance = f->staticEdge().provenance;
+      if (info.kind == EdgeKind::Placeholder) info.status = LookupStatus::Uncalibrated;
+    } else if (f->edge) {
       BufferFailure bf;
-      const BufferStatus st = f->kind == EdgeKind::Tracked ? f->tracked->state(now_stamp, bf)
-                                                           : f->joint->jointState(f->joint_index, now_stamp, bf);
-      info.status = toLookupStatus(st);
-      if (f->buffered() && f->newestStamp(info.newest_stamp)) info.age = now_stamp - info.newest_stamp;
-      if (f->kind == EdgeKind::Tracked) info.sample_count = f->tracked->buffer().counters().count;
+      info.status = toLookupStatus(f->edge->state(now_stamp, bf));
+      if (f->buffered() && f->edge->newestStamp(info.newest_stamp)) info.age = now_stamp - info.newest_stamp;
+      if (f->tracked) info.sample_count = f->edge->sampleCount();
     }
     list.push_back(std::move(info));
   }
@@ -39,7 +37,7 @@ std::vector<StaticEdge> FrameGraph::staticEdges() const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   std::vector<StaticEdge> edges;
   for (const auto& f : frames_) {
-    if (f->kind == EdgeKind::Static || f->kind == EdgeKind::Placeholder) edges.push_back(f->description);
+    if (f->kind() == EdgeKind::Static || f->kind() == EdgeKind::Placeholder) edges.push_back(f->staticEdge());
   }
   return edges;
 }
@@ -48,18 +46,19 @@ std::vector<TrackedEdgeInfo> FrameGraph::trackedEdges() const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   std::vector<TrackedEdgeInfo> edges;
   for (const auto& f : frames_) {
-    if (f->kind != EdgeKind::Tracked) continue;
+    if (!f->tracked) continue;
+    const TrackedPoseBuffer& b = f->tracked->buffer();
     TrackedEdgeInfo info;
     info.parent = frames_[f->parent]->name;
     info.child = f->name;
-    info.config = f->tracked->config();
+    info.config = b.config();
     TrackedSample newest;
-    if (f->tracked->buffer().newest(newest)) info.newest = newest;
-    const auto counters = f->tracked->buffer().counters();
+    if (b.buffer().newest(newest)) info.newest = newest;
+    const auto counters = b.buffer().counters();
     info.sample_count = counters.count;
     info.repeated_stamps = counters.repeated_stamps;
     info.dropped_out_of_order = counters.dropped_out_of_order;
-    info.rejected_future = f->rejected_future.load(std::memory_order_relaxed);
+    info.rejected_future = f->tracked->rejected_future.load(std::memory_order_relaxed);
     edges.push_back(std::move(info));
   }
   return edges;
@@ -69,7 +68,7 @@ EdgeKind FrameGraph::edgeKind(const std::string& frame) const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId id = findFrameLocked(frame);
   if (id == kNoFrame) throw UnknownFrameError("unknown frame '" + frame + "'");
-  return frames_[id]->kind;
+  return frames_[id]->kind();
 }
 
 std::string FrameGraph::parentOf(const std::string& frame) const {
@@ -83,10 +82,8 @@ std::vector<TrackedSample> FrameGraph::trackedSamples(const std::string& body) c
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId id = findFrameLocked(body);
   if (id == kNoFrame) throw UnknownFrameError("unknown frame '" + body + "'");
-  if (frames_[id]->kind != EdgeKind::Tracked) {
-    throw TreeStructureError("frame '" + body + "' has no tracked edge");
-  }
-  return frames_[id]->tracked->buffer().samples();
+  if (!frames_[id]->tracked) throw TreeStructureError("frame '" + body + "' has no tracked edge");
+  return frames_[id]->tracked->buffer().buffer().samples();
 }
 
 }  // namespace surgnav

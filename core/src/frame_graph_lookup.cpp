@@ -22,7 +22,7 @@ struct Scratch {
   std::uint64_t memo_graph = 0;    // serial of the graph the memo belongs to (0 = none)
   std::uint64_t memo_version = 0;  // the graph's version when it was computed
   std::string memo_target, memo_source;
-  Stamp memo_time = 0.0;
+  Stamp memo_time;
   Vec3 memo_point = Vec3::Zero();
   double memo_confidence = 0.0;
   LookupResult memo_result;
@@ -45,13 +45,13 @@ void resetResult(LookupResult& out, Stamp time) {
   out.status = LookupStatus::Ok;
   out.path.clear();
   out.path_names.clear();
-  out.stamp = 0.0;
+  out.stamp = Stamp();
   out.max_interpolated_rotation = 0.0;
   out.warning.clear();
   out.offending_child = out.offending_parent = kNoFrame;
   out.age = out.max_age = 0.0;
   out.requested_time = time;
-  out.available_begin = out.available_end = 0.0;
+  out.available_begin = out.available_end = Stamp();
   out.message.clear();
 }
 
@@ -64,7 +64,7 @@ std::string FrameGraph::edgeNameLocked(FrameId child) const {
 bool FrameGraph::failLookup(LookupResult& out, LookupStatus status, std::string message, FrameId child) const {
   out.status = status;
   out.message = std::move(message);
-  out.stamp = out.requested_time == 0.0 ? now() : out.requested_time;
+  out.stamp = out.requested_time.isZero() ? now() : out.requested_time;
   if (child != kNoFrame) {
     out.offending_child = child;
     out.offending_parent = frames_[child]->parent;
@@ -72,23 +72,17 @@ bool FrameGraph::failLookup(LookupResult& out, LookupStatus status, std::string 
   return true;
 }
 
-bool FrameGraph::evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp, UncertainTransform& T,
-                                    const UncertainTransform*& use, LookupResult& out, bool& moved) const {
+bool FrameGraph::evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp,
+                                    UncertainTransform& scratch, const UncertainTransform*& T, LookupResult& out,
+                                    bool& moved) const {
   const Frame& f = *frames_[child];
-  if (f.kind == EdgeKind::Static) {
-    use = &f.T_static;  // used in place, no copy
-    return true;
-  }
-  use = &T;
   BufferFailure bf;
   double rotation = 0.0;
-  const BufferStatus st = f.kind == EdgeKind::Tracked
-                              ? f.tracked->evaluateAt(t_query, latest, now_stamp, T, bf, rotation)
-                              : f.joint->evaluateJoint(f.joint_index, t_query, latest, now_stamp, T, bf);
+  const BufferStatus st = f.edge->evaluate(t_query, latest, now_stamp, scratch, T, bf, rotation);
   if (st == BufferStatus::Ok) {
     if (rotation > out.max_interpolated_rotation) {
       out.max_interpolated_rotation = rotation;
-      const double limit = f.tracked->config().max_rotation_warning;
+      const double limit = f.edge->maxRotationWarning();
       if (rotation > limit) {
         out.warning = "interpolated across " + fmtTime(rotation * 180.0 / M_PI) + " deg of rotation on " +
                       edgeNameLocked(child) + " (max_rotation_warning " + fmtTime(limit * 180.0 / M_PI) + " deg)";
@@ -100,15 +94,12 @@ bool FrameGraph::evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, S
     moved = true;  // pruned since the common time was read: redo the lookup
     return false;
   }
-  const std::string edge = std::string(f.kind == EdgeKind::Tracked ? "tracked edge " : "joint edge ") + edgeNameLocked(child);
+  const std::string edge = std::string(toString(f.kind())) + " edge " + edgeNameLocked(child);
   std::string message;
   switch (st) {
     case BufferStatus::NoData: message = edge + " has NO_DATA: no sample received yet"; break;
     case BufferStatus::Missing:
-      message = edge + " is MISSING: " +
-                (f.kind == EdgeKind::Tracked ? std::string("the tracker reported the body lost")
-                                             : "the joint state of chain '" + f.joint->chainName() +
-                                                   "' lacks the joint or holds NaN") +
+      message = edge + " is MISSING: " + f.edge->missingReason() +
                 (bf.between ? " between " + fmtTime(bf.begin) + " and " + fmtTime(bf.end) : " at " + fmtTime(bf.lost_at));
       break;
     case BufferStatus::Stale:
@@ -165,7 +156,7 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
     return failLookup(out, LookupStatus::InvalidArgument,
                       std::string(target.empty() ? "target" : "source") + " frame name is empty");
   }
-  if (!std::isfinite(time)) return failLookup(out, LookupStatus::InvalidArgument, "query time is not finite");
+  if (!time.valid()) return failLookup(out, LookupStatus::InvalidArgument, "query time is not finite or out of range");
   if (!point_source.allFinite()) {
     std::ostringstream s;
     s << "query point in '" << source << "' is not finite: [" << point_source.transpose() << "]";
@@ -226,7 +217,7 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   for (const auto& [up, n] : halves) {
     for (std::size_t k = 0; k < n; ++k) {
       const FrameId c = (*up)[k];
-      if (frames_[c]->kind == EdgeKind::Placeholder) {
+      if (frames_[c]->kind() == EdgeKind::Placeholder) {
         return failLookup(out, LookupStatus::Uncalibrated,
                           "edge " + edgeNameLocked(c) + " is only a placeholder (UNCALIBRATED): register or calibrate "
                           "it first (register_points / calibrate_pivot / set_transform)", c);
@@ -234,8 +225,8 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
     }
   }
   // The query time: 0 = the oldest newest sample of the buffered edges on the chain.
-  const bool latest = (time == 0.0);
-  Stamp t_query = latest ? std::numeric_limits<Stamp>::infinity() : time;
+  const bool latest = time.isZero();
+  Stamp t_query = latest ? Stamp::max() : time;
   bool any_buffered = false;
   for (const auto& [up, n] : halves) {
     for (std::size_t k = 0; latest && k < n; ++k) {
@@ -243,26 +234,26 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
       const Frame& f = *frames_[c];
       if (!f.buffered()) continue;
       any_buffered = true;
-      Stamp newest = 0.0;
-      if (!f.newestStamp(newest)) {
+      Stamp newest;
+      if (!f.edge->newestStamp(newest)) {
         return failLookup(out, LookupStatus::NoData,
-                          std::string(f.kind == EdgeKind::Tracked ? "tracked" : "joint") + " edge " + edgeNameLocked(c) +
+                          std::string(toString(f.kind())) + " edge " + edgeNameLocked(c) +
                               " has NO_DATA: no sample received yet", c);
       }
       t_query = std::min(t_query, newest);
     }
   }
-  if (latest && !any_buffered) t_query = 0.0;
+  if (latest && !any_buffered) t_query = Stamp();
 
   // T_common_source = T(us[i-1]) ... T(us[0]); T_common_target likewise; then T_target_source.
   const Stamp now_stamp = now();
   bool moved = false;
-  UncertainTransform edge_T, T_common_source, T_common_target;
-  const UncertainTransform* use = nullptr;
+  UncertainTransform scratch, T_common_source, T_common_target;
+  const UncertainTransform* edge_T = nullptr;
   auto chain = [&](const std::vector<FrameId>& up, std::size_t n, UncertainTransform& T) -> bool {
     for (std::size_t k = n; k-- > 0;) {
-      if (!evaluateEdgeLocked(up[k], t_query, latest, now_stamp, edge_T, use, out, moved)) return false;
-      if (k == n - 1) T = *use; else T = T * *use;
+      if (!evaluateEdgeLocked(up[k], t_query, latest, now_stamp, scratch, edge_T, out, moved)) return false;
+      if (k == n - 1) T = *edge_T; else T = T * *edge_T;
     }
     return true;
   };

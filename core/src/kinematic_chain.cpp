@@ -326,7 +326,7 @@ void KinematicChain::jointMotion(std::size_t i, double q, Mat3* R, Vec3* t) cons
   t->setZero();
 }
 
-Eigen::Isometry3d KinematicChain::forwardKinematics(const Eigen::VectorXd& q) const {
+RigidPose KinematicChain::forwardKinematics(const Eigen::VectorXd& q) const {
   checkPositions(q);
   Mat3 R_root = Mat3::Identity();
   Vec3 t_root = Vec3::Zero();
@@ -340,13 +340,10 @@ Eigen::Isometry3d KinematicChain::forwardKinematics(const Eigen::VectorXd& q) co
     t_root += R_root * (j.t_parent_joint + j.R_parent_joint * t_joint_child);
     R_root = R_root * j.R_parent_joint * R_joint_child;
   }
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = R_root;
-  T.translation() = t_root;
-  return T;
+  return RigidPose{R_root, t_root};
 }
 
-Eigen::Isometry3d KinematicChain::forwardKinematics(const std::vector<std::string>& names,
+RigidPose KinematicChain::forwardKinematics(const std::vector<std::string>& names,
                                                     const std::vector<double>& positions) const {
   return forwardKinematics(positionsFromSample(names, positions));
 }

@@ -14,13 +14,6 @@ namespace surgnav {
 
 namespace {
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s.precision(15);
-  s << v;
-  return s.str();
-}
-
 JointErrorModel parseJointError(const YamlReader& in, const YAML::Node& n, const std::string& entry) {
   in.checkKeys(n, entry, {"sigma_position", "sigma_origin", "bound_position", "bound_origin"});
   JointErrorModel e;
@@ -95,23 +88,7 @@ KinematicChainConfig parseKinematicChain(const YamlReader& in, const YAML::Node&
   }
   c.chain = std::make_shared<const KinematicChain>(std::move(chain));
   // The attachment parent -> root_link: a static edge of the scene.
-  c.attachment.parent = c.parent;
-  c.attachment.child = c.root_link;
-  c.attachment.translation = in.vec3(n, "translation", entry, Vec3::Zero());
-  if (YamlReader::has(n, "quaternion") && YamlReader::has(n, "rpy")) in.fail(entry, "give either 'quaternion' or 'rpy'", n);
-  if (YamlReader::has(n, "quaternion")) {
-    const auto q = in.numbers(n["quaternion"], "'quaternion' (x y z w)", entry, 4);
-    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
-    if (std::abs(quat.norm() - 1.0) > 1e-3) in.fail(entry, "quaternion (x y z w) is not unit", n["quaternion"]);
-    c.attachment.rotation = quat.normalized().toRotationMatrix();
-  } else if (YamlReader::has(n, "rpy")) {
-    const Vec3 rpy = in.vec3(n, "rpy", entry, Vec3::Zero());
-    c.attachment.rotation = matrixFromRpy(rpy(0), rpy(1), rpy(2));
-  }
-  c.attachment.covariance = in.covariance(n, entry);
-  c.attachment.bounds = in.bounds(n, entry);
-  c.attachment.placeholder = in.boolean(n, "placeholder", entry, false);
-  c.attachment.provenance.method = "config";
+  c.attachment = in.edge(n, entry, c.parent, c.root_link, bound_sigmas);
   return c;
 }
 
@@ -129,7 +106,7 @@ void KinematicChainEdges::attach(FrameGraph& graph) {
   }
 }
 
-bool KinematicChainEdges::timeDependent(std::size_t index) const { return config_.chain->joints()[index].movable(); }
+bool KinematicChainEdges::movable(std::size_t index) const { return config_.chain->joints()[index].movable(); }
 
 JointStateOutcome KinematicChainEdges::reject(const std::string& why, std::string* problem) {
   rejected_.fetch_add(1, std::memory_order_relaxed);
@@ -143,7 +120,7 @@ JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, co
                                               const std::vector<double>& positions, std::string* problem) {
   received_.fetch_add(1, std::memory_order_relaxed);
   const std::string what = "joint state of chain '" + config_.name + "'";
-  if (!std::isfinite(stamp) || stamp <= 0.0) return reject(what + ": stamp " + fmt(stamp) + " (a reading needs a time)", problem);
+  if (!stamp.valid() || stamp <= Stamp()) return reject(what + ": stamp " + toString(stamp) + " (a reading needs a time)", problem);
   Reading r;
   r.stamp = stamp;
   try {
@@ -163,16 +140,16 @@ JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, co
     if (problem) *problem = last_problem_;
   }
   if (graph.admitStamp(stamp) == InsertResult::RejectedFuture) {
-    return reject(what + ": stamp " + fmt(stamp) + " is more than future_tolerance ahead of the clock", problem);
+    return reject(what + ": stamp " + toString(stamp) + " is more than future_tolerance ahead of the clock", problem);
   }
   if (buffer_.insert(r) == InsertResult::DroppedOutOfOrder) {
-    return reject(what + ": stamp " + fmt(stamp) + " is older than the newest reading", problem);
+    return reject(what + ": stamp " + toString(stamp) + " is older than the newest reading", problem);
   }
   graph.bumpVersion();
   if (!r.valid) return JointStateOutcome::Lost;
   accepted_.fetch_add(1, std::memory_order_relaxed);
   std::lock_guard<std::mutex> lock(mutex_);
-  if (first_stamp_ == 0.0) first_stamp_ = stamp;
+  if (first_stamp_.isZero()) first_stamp_ = stamp;
   last_stamp_ = stamp;
   return JointStateOutcome::Accepted;
 }
@@ -194,19 +171,11 @@ BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, b
   });
 }
 
-BufferStatus KinematicChainEdges::jointState(std::size_t index, Stamp now, BufferFailure& fail) const {
-  if (!timeDependent(index)) {
-    fail = BufferFailure();
-    return BufferStatus::Ok;
-  }
-  return buffer_.state(now, fail);
-}
-
 ChainHealth KinematicChainEdges::health(Stamp now) const {
   ChainHealth h;
   BufferFailure fail;
   h.status = buffer_.state(now, fail);
-  Stamp newest = 0.0;
+  Stamp newest;
   if (buffer_.newestStamp(newest)) h.age = now - newest;
   h.name = config_.name;
   h.topic = config_.joint_states_topic;

@@ -13,6 +13,7 @@
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_name.h"
+#include "surgnav/core/format.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 #include "surgnav/core/yaml_reader.h"
@@ -22,18 +23,9 @@ namespace surgnav {
 
 namespace {
 
-/// Tolerance on | |q| - 1 | for a configured quaternion; within it the quaternion is normalised.
-constexpr double kQuaternionNormTolerance = 1e-3;
-
 std::string lineSuffix(const YAML::Node& node) {
   if (!node.IsDefined() || node.Mark().is_null()) return "";
   return " (line " + std::to_string(node.Mark().line + 1) + ")";
-}
-
-std::string num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
 }
 
 TrackerMessageType parseMessageType(const YamlReader& in, const YAML::Node& node, const std::string& entry) {
@@ -176,37 +168,15 @@ TrackedBodyConfig parseTrackedBody(const YamlReader& in, const YAML::Node& b, si
   return t;
 }
 
-StaticEdge parseStaticEdge(const YamlReader& in, const YAML::Node& e, size_t i) {
+StaticEdge parseStaticEdge(const YamlReader& in, const YAML::Node& e, size_t i, double bound_sigmas) {
   std::string entry = "static edge #" + std::to_string(i + 1);
   if (!e.IsMap()) in.fail(entry, "must be a map", e);
-  StaticEdge se;
-  se.parent = in.string(e, "parent", entry, true);
-  se.child = in.string(e, "child", entry, true);
-  entry = "static edge '" + se.parent + " -> " + se.child + "'";
+  const std::string parent = in.string(e, "parent", entry, true);
+  const std::string child = in.string(e, "child", entry, true);
+  entry = "static edge '" + parent + " -> " + child + "'";
   in.checkKeys(e, entry,
                {"parent", "child", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"});
-  se.translation = in.vec3(e, "translation", entry, Vec3::Zero());
-  const bool has_q = YamlReader::has(e, "quaternion");
-  if (has_q && YamlReader::has(e, "rpy")) in.fail(entry, "give either 'quaternion' or 'rpy', not both", e);
-  if (has_q) {
-    const auto q = in.numbers(e["quaternion"], "'quaternion' (x y z w)", entry, 4);
-    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
-    const double n = quat.norm();
-    if (std::abs(n - 1.0) > kQuaternionNormTolerance) {
-      in.fail(entry, "quaternion (x y z w) is not unit: norm " + num(n) + " (tolerance " +
-                         num(kQuaternionNormTolerance) + ")",
-              e["quaternion"]);
-    }
-    se.rotation = quat.normalized().toRotationMatrix();
-  } else if (YamlReader::has(e, "rpy")) {
-    const Vec3 rpy = in.vec3(e, "rpy", entry, Vec3::Zero());
-    se.rotation = matrixFromRpy(rpy(0), rpy(1), rpy(2));
-  }
-  se.covariance = in.covariance(e, entry);
-  se.bounds = in.bounds(e, entry);
-  se.placeholder = in.boolean(e, "placeholder", entry, false);
-  se.provenance.method = "config";
-  return se;
+  return in.edge(e, entry, parent, child, bound_sigmas);
 }
 
 WatchConfig parseWatch(const YamlReader& in, const YAML::Node& w, size_t i) {
@@ -371,13 +341,14 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
   }
   const YAML::Node bodies = in.list(root, "tracked_bodies");
   for (size_t i = 0; i < bodies.size(); ++i) s.tracked_bodies.push_back(parseTrackedBody(in, bodies[i], i));
+  // bound_sigmas first: the edges' worst-case sources follow from it.
+  s.bound_sigmas = in.number(root, "bound_sigmas", "top level", kDefaultBoundSigmas);
+  if (!(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
   const YAML::Node edges = in.list(root, "static_edges");
-  for (size_t i = 0; i < edges.size(); ++i) s.static_edges.push_back(parseStaticEdge(in, edges[i], i));
+  for (size_t i = 0; i < edges.size(); ++i) s.static_edges.push_back(parseStaticEdge(in, edges[i], i, s.bound_sigmas));
   const YAML::Node watches = in.list(root, "watches");
   for (size_t i = 0; i < watches.size(); ++i) s.watches.push_back(parseWatch(in, watches[i], i));
 
-  s.bound_sigmas = in.number(root, "bound_sigmas", "top level", kDefaultBoundSigmas);
-  if (!(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + root["bound_sigmas"].Scalar(), root["bound_sigmas"]);
   const YAML::Node chains = in.list(root, "kinematic_chains");
   for (size_t i = 0; i < chains.size(); ++i) {
     s.kinematic_chains.push_back(parseKinematicChain(in, chains[i], i, base_dir, urdf_reader, s.bound_sigmas));
@@ -436,8 +407,8 @@ std::string describeScene(const SceneConfig& s) {
       o << " <- " << f.parent << " robot joint (chain " << findKinematicChain(s, f.name)->name << ")";
     } else {
       const auto* e = s.findStaticEdge(f.name);
-      o << " <- " << f.parent << " static: t = [" << e->translation.transpose() << "] m, sigma_t = ["
-        << e->covariance.diagonal().head<3>().cwiseSqrt().transpose() << "] m"
+      o << " <- " << f.parent << " static: t = [" << e->translation().transpose() << "] m, sigma_t = ["
+        << e->covariance().diagonal().head<3>().cwiseSqrt().transpose() << "] m"
         << (e->placeholder ? " (placeholder)" : "");
     }
     o << "\n";

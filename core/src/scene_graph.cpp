@@ -11,12 +11,18 @@ FrameGraphConfig frameGraphConfig(const SceneConfig& scene, bool external_clock)
   return c;
 }
 
+BufferRules bufferRules(const SceneConfig& scene, double max_age) {
+  BufferRules r;
+  r.max_age = max_age;
+  r.buffer_duration = scene.interpolation.buffer_duration;
+  r.max_interpolation_gap = scene.interpolation.max_gap;
+  r.extrapolation_tolerance = scene.interpolation.extrapolation_tolerance;
+  return r;
+}
+
 TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyConfig& body) {
   TrackedEdgeConfig edge;
-  edge.max_age = body.max_age;
-  edge.buffer_duration = scene.interpolation.buffer_duration;
-  edge.max_interpolation_gap = scene.interpolation.max_gap;
-  edge.extrapolation_tolerance = scene.interpolation.extrapolation_tolerance;
+  edge.rules = bufferRules(scene, body.max_age);
   edge.max_rotation_warning = scene.interpolation.max_rotation_warning;
   edge.bound_sigmas = scene.bound_sigmas;
   if (body.error_model.type == BodyErrorModelType::Fixed) {
@@ -26,14 +32,6 @@ TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyC
   return edge;
 }
 
-BufferRules jointBufferRules(const SceneConfig& scene, const KinematicChainConfig& chain) {
-  BufferRules r;
-  r.max_age = chain.max_age;
-  r.buffer_duration = scene.interpolation.buffer_duration;
-  r.max_interpolation_gap = scene.interpolation.max_gap;
-  r.extrapolation_tolerance = scene.interpolation.extrapolation_tolerance;
-  return r;
-}
 
 std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock,
                                             std::vector<std::shared_ptr<KinematicChainEdges>>* chains) {
@@ -48,7 +46,7 @@ std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool exter
     graph->addStatic(*scene.findStaticEdge(frame.name));
   }
   for (const KinematicChainConfig& c : scene.kinematic_chains) {
-    auto edges = std::make_shared<KinematicChainEdges>(c, jointBufferRules(scene, c));
+    auto edges = std::make_shared<KinematicChainEdges>(c, bufferRules(scene, c.max_age));
     edges->attach(*graph);
     if (chains) chains->push_back(edges);
   }

@@ -1,6 +1,9 @@
 // Scene structure and value checks (scene_validation.h).
 #include "scene_validation.h"
 
+#include "surgnav/core/format.h"
+#include "surgnav/core/tree_rules.h"
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -23,11 +26,6 @@ std::string joined(const std::vector<std::string>& items) {
   return out;
 }
 
-std::string num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 
 /// The frame forest: one parent per child, known parents, no loops; rebuilds s.frames in tree order and returns
@@ -61,11 +59,16 @@ std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>
                      FrameConfig::Kind kind) {
     checkName(entry, child, "frame");
     checkName(entry, parent, "parent frame");
-    if (parent == child) in.fail(entry, "frame '" + child + "' cannot be its own parent (loop)");
     auto it = edge_of.find(child);
-    if (it != edge_of.end()) {
-      in.fail(entry, "frame '" + child + "' already has parent '" + it->second.parent + "' (" + it->second.entry +
-                         "); a second parent '" + parent + "' is refused (duplicate frame)");
+    try {
+      // A second edge to the same child is a duplicate even under the same parent.
+      checkTreeEdge(parent, child, [&](const std::string& f) {
+        const auto e = edge_of.find(f);
+        return e == edge_of.end() ? std::string() : e->second.parent;
+      });
+      if (it != edge_of.end()) throw TreeStructureError("frame '" + child + "' already has parent '" + parent + "'");
+    } catch (const TreeStructureError& ex) {
+      in.fail(entry, std::string(ex.what()) + (it == edge_of.end() ? "" : " (" + it->second.entry + ")"));
     }
     edge_of[child] = Edge{parent, entry, kind};
     addKnown(child);
@@ -93,21 +96,6 @@ std::set<std::string> checkTree(SceneConfig& s, const std::vector<DeclaredFrame>
                              d.parent + "_" + d.name);
       }
       if (it->second.parent != d.parent) in.fail(d.entry, "parent '" + d.parent + "' disagrees with " + it->second.entry);
-    }
-  }
-  // Loops: walk up from every frame.
-  for (const auto& f : order) {
-    std::vector<std::string> chain{f};
-    std::string cur = f;
-    while (edge_of.count(cur)) {
-      cur = edge_of[cur].parent;
-      if (std::find(chain.begin(), chain.end(), cur) != chain.end()) {
-        chain.push_back(cur);
-        std::string text;
-        for (size_t i = 0; i < chain.size(); ++i) text += (i ? " -> " : "") + chain[i];
-        in.fail(edge_of[f].entry, "closes a loop (" + text + ")");
-      }
-      chain.push_back(cur);
     }
   }
   // Tree order: roots in declaration order, each followed by its subtree (depth first).
@@ -147,9 +135,9 @@ void checkWatches(const SceneConfig& s, const std::set<std::string>& known, cons
     if (!watch_names.insert(w.name).second) in.fail(entry, "duplicate watch name");
     if (!known.count(w.target)) in.fail(entry, "unknown target frame '" + w.target + "'");
     if (!known.count(w.source)) in.fail(entry, "unknown source frame '" + w.source + "'");
-    if (!(w.confidence > 0.0 && w.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + num(w.confidence));
+    if (!(w.confidence > 0.0 && w.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + fmt(w.confidence));
     if (!w.point.allFinite()) in.fail(entry, "point must be finite");
-    if (!std::isfinite(w.rate) || w.rate < 0.0) in.fail(entry, "rate must be >= 0 Hz, got " + num(w.rate));
+    if (!std::isfinite(w.rate) || w.rate < 0.0) in.fail(entry, "rate must be >= 0 Hz, got " + fmt(w.rate));
     if (w.mode == WatchMode::Rate && !(w.rate > 0.0)) in.fail(entry, "mode rate needs 'rate' > 0 (Hz)");
     if (!w.igtl_name.empty() && !validIgtlName(w.igtl_name)) {
       in.fail(entry, "invalid igtl_name '" + w.igtl_name + "' (" + std::to_string(w.igtl_name.size()) +
@@ -163,11 +151,11 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
   for (const auto& b : s.tracked_bodies) {
     const std::string entry = "tracked body '" + b.frame + "'";
     if (b.topic.empty()) in.fail(entry, "missing required key 'topic'");
-    if (!std::isfinite(b.max_age) || !(b.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s, got " + num(b.max_age));
+    if (!std::isfinite(b.max_age) || !(b.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s, got " + fmt(b.max_age));
     if (!std::isfinite(b.unit_scale) || !(b.unit_scale > 0.0))
-      in.fail(entry, "unit_scale must be > 0, got " + num(b.unit_scale));
+      in.fail(entry, "unit_scale must be > 0, got " + fmt(b.unit_scale));
     if (!std::isfinite(b.max_distance) || !(b.max_distance > 0.0))
-      in.fail(entry, "max_distance must be > 0 m, got " + num(b.max_distance));
+      in.fail(entry, "max_distance must be > 0 m, got " + fmt(b.max_distance));
     if (b.message_type == TrackerMessageType::PoseArray && b.index < 0)
       in.fail(entry, "message_type PoseArray needs 'index' >= 0");
     try {
@@ -186,20 +174,12 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
         (b.error_model.markers.size() < 3 || b.error_model.marker_covariances.size() != b.error_model.markers.size()))
       in.fail(entry, "error_model markers needs >= 3 markers, each with a covariance");
   }
-  for (const auto& e : s.static_edges) {
-    const std::string entry = "static edge '" + e.parent + " -> " + e.child + "'";
-    try {
-      checkStaticEdgeValues(e);
-    } catch (const InvalidInputError& ex) {
-      in.fail(entry, ex.what());
-    }
-  }
   std::set<std::string> check_names;
   for (const auto& c : s.consistency_checks) {
     const std::string entry = "consistency check '" + c.name + "'";
     if (!validWatchName(c.name)) in.fail(entry, "invalid check name (expected [A-Za-z][A-Za-z0-9_]*)");
     if (!check_names.insert(c.name).second) in.fail(entry, "duplicate check name");
-    if (!(c.confidence > 0.0 && c.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + num(c.confidence));
+    if (!(c.confidence > 0.0 && c.confidence < 1.0)) in.fail(entry, "confidence must be in (0, 1), got " + fmt(c.confidence));
     if (c.frame_a == c.frame_b) in.fail(entry, "frame_a and frame_b are both '" + c.frame_a + "'");
     for (const std::string& g : c.guards) {
       if (!s.findWatch(g)) in.fail(entry, "guards the unknown watch '" + g + "'");
@@ -213,11 +193,11 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
     if (!(c.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s");
     if (c.joint_states_topic.empty()) in.fail(entry, "missing required key 'joint_states_topic'");
   }
-  if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + num(s.bound_sigmas));
+  if (!std::isfinite(s.bound_sigmas) || !(s.bound_sigmas > 0.0)) in.fail("bound_sigmas", "must be > 0, got " + fmt(s.bound_sigmas));
   const auto& ip = s.interpolation;
   auto positive = [&](double v, const char* what, bool allow_zero) {
     if (!std::isfinite(v) || v < 0.0 || (!allow_zero && v == 0.0)) {
-      in.fail("interpolation", std::string(what) + (allow_zero ? " must be >= 0" : " must be > 0") + ", got " + num(v));
+      in.fail("interpolation", std::string(what) + (allow_zero ? " must be >= 0" : " must be > 0") + ", got " + fmt(v));
     }
   };
   positive(ip.max_gap, "max_gap (s)", false);

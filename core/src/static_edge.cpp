@@ -1,30 +1,39 @@
 #include "surgnav/core/static_edge.h"
 
 #include "surgnav/core/errors.h"
-#include "surgnav/core/rotation.h"
 
 namespace surgnav {
 
-StaticEdge makeStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                          const Provenance& provenance) {
+StaticEdge::StaticEdge(std::string parent_frame, std::string child_frame, UncertainTransform T_parent_child,
+                       Provenance origin)
+    : parent(std::move(parent_frame)),
+      child(std::move(child_frame)),
+      provenance(std::move(origin)),
+      T_(std::move(T_parent_child)),
+      covariance_(T_.messageCovariance()) {}
+
+StaticEdge StaticEdge::measured(std::string parent, std::string child, const Mat3& R, const Vec3& t,
+                                const Mat6& covariance, const std::optional<Vec6>& bounds, double bound_sigmas,
+                                Provenance provenance) {
   StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = T.rotation();
-  e.translation = T.translation();
-  e.covariance = T.messageCovariance();
-  e.provenance = provenance;
+  e.parent = std::move(parent);
+  e.child = std::move(child);
+  try {
+    e.T_ = UncertainTransform::fromMessage(R, t, covariance, bounds, bound_sigmas);
+  } catch (const InvalidInputError& ex) {
+    throw InvalidInputError("static edge " + e.name() + ": " + ex.what());
+  }
+  e.covariance_ = covariance;
+  e.bounds = bounds;
+  e.provenance = std::move(provenance);
   return e;
 }
 
-void checkStaticEdgeValues(const StaticEdge& e) {
-  checkRotation(e.rotation, "rotation");
-  checkFinite(e.translation, "translation");
-  checkCovariance(e.covariance, "covariance");
-  if (e.bounds) {
-    checkFinite(*e.bounds, "bounds");
-    if ((e.bounds->array() < 0.0).any()) throw InvalidInputError("bounds must be >= 0");
-  }
+StaticEdge normalized(const StaticEdge& edge, double bound_sigmas) {
+  StaticEdge e = StaticEdge::measured(edge.parent, edge.child, edge.rotation(), edge.translation(), edge.covariance(),
+                                      edge.bounds, bound_sigmas, edge.provenance);
+  e.placeholder = edge.placeholder;
+  return e;
 }
 
 }  // namespace surgnav

@@ -32,7 +32,7 @@ double StillWindow::motionRms() const {
   return spread(mean);
 }
 
-bool StillWindow::add(double stamp, const Vec3& x, const Mat3& C) {
+bool StillWindow::add(Stamp stamp, const Vec3& x, const Mat3& C) {
   window_.push_back(Sample{stamp, x, C});
   Vec3 mean;
   // Drop from the front while the window moves too much, or is longer than needed.

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/format.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 
@@ -13,12 +14,6 @@ namespace {
 
 /// Quaternion norm tolerance of tracker input: near-unit quaternions are normalised, others refused.
 constexpr double kQuaternionTolerance = 1e-2;
-
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 }  // namespace
 
@@ -150,9 +145,9 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     }
   }
   try {
-    if (msg.stamp == 0.0) {
+    if (msg.stamp.isZero()) {
       // cisst/CRTK: stamp 0 = the tool is not visible. Lost from the receive time (the graph's clock if unknown).
-      const Stamp at = msg.receive_time > 0.0 ? msg.receive_time : graph.now();
+      const Stamp at = msg.receive_time > Stamp() ? msg.receive_time : graph.now();
       lost_.fetch_add(1, std::memory_order_relaxed);
       graph.markMissing(config_.frame, at);
       return SampleOutcome::Lost;
@@ -174,8 +169,12 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
                         fmt(config_.max_distance) + " m: is the driver publishing millimetres? (then set unit_scale: " +
                         "0.001)");
     }
-    const Quat q = quaternionFromXyzw(msg.q_xyzw[0], msg.q_xyzw[1], msg.q_xyzw[2], msg.q_xyzw[3]).normalized();
-    const Mat3 R = q.toRotationMatrix();
+    // The one check of the driver's quaternion on this path (the graph does not check it again).
+    TrackedSample sample;
+    sample.stamp = msg.stamp;
+    sample.q = quaternionFromXyzw(msg.q_xyzw[0], msg.q_xyzw[1], msg.q_xyzw[2], msg.q_xyzw[3]).normalized();
+    sample.pose = RigidPose{sample.q.toRotationMatrix(), t};
+    const Mat3& R = sample.pose.R;
     std::optional<Mat6> cov;
     bool cov_validated = false;
     if (config_.error_model.type == BodyErrorModelType::Message) {
@@ -187,7 +186,8 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     }
     InsertResult result;
     try {
-      result = graph.addTrackedSample(config_.frame, msg.stamp, q, t, cov, cov_validated);
+      if (cov) sample.covariance = *cov;
+      result = graph.addCheckedSample(config_.frame, sample, cov.has_value(), cov_validated);
     } catch (const InvalidInputError& e) {
       const std::string what = e.what();
       if (what.find("covariance") != std::string::npos) {
@@ -197,11 +197,11 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     }
     if (result == InsertResult::DroppedOutOfOrder) {
       return reject(SampleOutcome::RejectedOutOfOrder, rejected_out_of_order_,
-                    "stamp " + fmt(msg.stamp) + " is older than the newest sample");
+                    "stamp " + toString(msg.stamp) + " is older than the newest sample");
     }
     if (result == InsertResult::RejectedFuture) {
       return reject(SampleOutcome::RejectedFuture, rejected_future_,
-                    "stamp " + fmt(msg.stamp) + " s is " + fmt(msg.stamp - graph.now()) +
+                    "stamp " + toString(msg.stamp) + " s is " + fmt(msg.stamp - graph.now()) +
                         " s ahead of the clock (more than future_tolerance " +
                         fmt(graph.config().future_tolerance) + " s)");
     }
@@ -212,7 +212,7 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
       recent_head_ = (recent_head_ + 1) % recent_.size();
       if (recent_count_ < recent_.size()) ++recent_count_;
     }
-    if (pose) *pose = RigidPose{R, t};
+    if (pose) *pose = sample.pose;
     return SampleOutcome::Accepted;
   } catch (const std::exception& e) {
     return reject(SampleOutcome::RejectedOther, rejected_other_, std::string("unexpected: ") + e.what());

@@ -6,7 +6,7 @@ namespace surgnav {
 
 void TrackedPoseBuffer::reconfigure(const TrackedEdgeConfig& config) {
   config_ = config;
-  buffer_.reconfigure(config.rules());
+  buffer_.reconfigure(config.rules);
   std::lock_guard<std::mutex> lock(checked_mutex_);
   has_checked_covariance_ = false;
 }
@@ -28,13 +28,13 @@ BufferStatus TrackedPoseBuffer::evaluateAt(Stamp time, bool latest, Stamp now, U
   const TrackedEdgeConfig& cfg = config_;
   return buffer_.evaluateAt(time, latest, now, fail, [&](const TrackedSample& s0, const TrackedSample& s1, double w) {
     if (&s0 == &s1) {
-      T = UncertainTransform::fromMessageUnchecked(s0.R, s0.t, s0.covariance, cfg.bounds, cfg.bound_sigmas);
+      T = UncertainTransform::fromMessageUnchecked(s0.pose.R, s0.pose.t, s0.covariance, cfg.bounds, cfg.bound_sigmas);
       return;
     }
     const double dot = std::min(1.0, std::abs(s0.q.dot(s1.q)));
     rotation_across = 2.0 * std::acos(dot);
     const Quat q = s0.q.slerp(w, s1.q).normalized();
-    const Vec3 t = (1.0 - w) * s0.t + w * s1.t;
+    const Vec3 t = (1.0 - w) * s0.pose.t + w * s1.pose.t;
     const Mat6 cov = (1.0 - w) * s0.covariance + w * s1.covariance;
     std::optional<Vec6> bounds = cfg.bounds;
     if (!bounds) {

@@ -284,13 +284,6 @@ UncertainTransform UncertainTransform::fromInternalWithSources(const Mat3& R, co
   return T;
 }
 
-Eigen::Isometry3d UncertainTransform::isometry() const {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = R_;
-  T.translation() = t_;
-  return T;
-}
-
 Mat6 UncertainTransform::messageCovariance() const { return toMessageCovariance(R_, cov_); }
 
 UncertainTransform UncertainTransform::operator*(const UncertainTransform& T_b_c) const {

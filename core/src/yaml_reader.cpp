@@ -4,6 +4,8 @@
 #include <cmath>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/format.h"
+#include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
 
 namespace surgnav {
@@ -21,7 +23,42 @@ std::string joined(const std::vector<std::string>& items) {
   return out;
 }
 
+/// Norm tolerance of a quaternion written in a scene (then normalised).
+constexpr double kQuaternionNormTolerance = 1e-3;
+
 }  // namespace
+
+StaticEdge YamlReader::edge(const YAML::Node& e, const std::string& entry, const std::string& parent,
+                            const std::string& child, double bound_sigmas) const {
+  const Vec3 t = vec3(e, "translation", entry, Vec3::Zero());
+  Mat3 R = Mat3::Identity();
+  const bool has_q = has(e, "quaternion");
+  if (has_q && has(e, "rpy")) fail(entry, "give either 'quaternion' or 'rpy', not both", e);
+  if (has_q) {
+    const auto q = numbers(e["quaternion"], "'quaternion' (x y z w)", entry, 4);
+    const Quat quat = quaternionFromXyzw(q[0], q[1], q[2], q[3]);
+    const double n = quat.norm();
+    if (std::abs(n - 1.0) > kQuaternionNormTolerance) {
+      fail(entry, "quaternion (x y z w) is not unit: norm " + fmt(n) + " (tolerance " + fmt(kQuaternionNormTolerance) +
+                      ")",
+           e["quaternion"]);
+    }
+    R = quat.normalized().toRotationMatrix();
+  } else if (has(e, "rpy")) {
+    const Vec3 rpy = vec3(e, "rpy", entry, Vec3::Zero());
+    R = matrixFromRpy(rpy(0), rpy(1), rpy(2));
+  }
+  Provenance provenance;
+  provenance.method = "config";
+  StaticEdge se;
+  try {
+    se = StaticEdge::measured(parent, child, R, t, covariance(e, entry), bounds(e, entry), bound_sigmas, provenance);
+  } catch (const InvalidInputError& ex) {
+    fail(entry, ex.what(), e);
+  }
+  se.placeholder = boolean(e, "placeholder", entry, false);
+  return se;
+}
 
 YAML::Node YamlReader::load(const std::string& text) const {
   try {

@@ -122,7 +122,7 @@ TEST(BoundedError, BruteForceOverBoxVerticesMarkersOnly) {
   // Norm figure is an upper bound on the largest vector error.
   EXPECT_GE(r.tips[0].norm, nl_tip.norm() * 0.99);
   // The per-component message bounds, fed to the frame graph's box model, are conservative at the tip.
-  const UncertainTransform T = UncertainTransform::fromMessage(r.R, r.t, Mat6::Zero(), r.message_bounds);
+  const UncertainTransform T = UncertainTransform::fromMessage(r.T_tracker_body.R, r.T_tracker_body.t, Mat6::Zero(), r.message_bounds);
   const UncertainPoint up = T.transformPoint(tip, Mat3::Zero());
   for (int j = 0; j < 3; ++j) EXPECT_GE(up.worst_case_axes(j), r.tips[0].axes(j) * (1 - 1e-12));
 }

@@ -74,12 +74,9 @@ Mat6 someCovariance(double scale) {
 }
 
 StaticEdge entry(const std::string& parent, const std::string& child, double seed) {
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = expSO3(Vec3(0.3 * seed, -0.2, 1.1 + seed));
-  e.translation = Vec3(0.0123456789012345 * seed, -0.1600000000000001, 1e-7 / 3.0);
-  e.covariance = someCovariance(seed);
+  StaticEdge e = StaticEdge::measured(parent, child, expSO3(Vec3(0.3 * seed, -0.2, 1.1 + seed)),
+                                      Vec3(0.0123456789012345 * seed, -0.1600000000000001, 1e-7 / 3.0),
+                                      someCovariance(seed));
   e.provenance.date = "2024-05-01T12:00:00Z";
   e.provenance.method = "pivot";
   e.provenance.samples = 412;
@@ -105,9 +102,9 @@ void expectEntriesEqual(const CalibrationData& a, const CalibrationData& b, doub
     const auto& y = b.entries[i];
     EXPECT_EQ(x.parent, y.parent);
     EXPECT_EQ(x.child, y.child);
-    EXPECT_LE((x.rotation - y.rotation).cwiseAbs().maxCoeff(), tol);
-    EXPECT_LE((x.translation - y.translation).cwiseAbs().maxCoeff(), tol);
-    EXPECT_LE((x.covariance - y.covariance).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE((x.rotation() - y.rotation()).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE((x.translation() - y.translation()).cwiseAbs().maxCoeff(), tol);
+    EXPECT_LE((x.covariance() - y.covariance()).cwiseAbs().maxCoeff(), tol);
     ASSERT_EQ(x.bounds.has_value(), y.bounds.has_value());
     if (x.bounds) {
       EXPECT_LE((*x.bounds - *y.bounds).cwiseAbs().maxCoeff(), tol);
@@ -307,7 +304,7 @@ TEST(CalibrationFile, InvalidEntriesAreRefusedNamingTheEntry) {
   {
     CalibrationData d;
     d.entries.push_back(entry("a", "b", 1.0));
-    d.entries[0].rotation = Mat3::Identity();
+    d.entries[0] = StaticEdge::measured("a", "b", Mat3::Identity(), d.entries[0].translation(), d.entries[0].covariance());
     const std::string t = serializeCalibration(d);
     expectRefused(edited(t, "rotation: [0, 0, 0, 1]", "rotation: [0, 0, 0, 1.01]"),
                   {"entry #1 'a -> b'", "not unit", "(line"});
@@ -316,7 +313,7 @@ TEST(CalibrationFile, InvalidEntriesAreRefusedNamingTheEntry) {
   {
     CalibrationData d;
     d.entries.push_back(entry("a", "b", 1.0));
-    d.entries[0].covariance = Mat6::Identity();
+    d.entries[0] = StaticEdge::measured("a", "b", d.entries[0].rotation(), d.entries[0].translation(), Mat6::Identity());
     const std::string t = serializeCalibration(d);
     expectRefused(edited(t, "covariance: [1, 0", "covariance: [-1, 0"),
                   {"entry #1 'a -> b'", "positive semi-definite"});
@@ -342,7 +339,7 @@ TEST(CalibrationFile, RefusesToSaveInvalidData) {
   TempDir dir;
   const std::string path = dir.path() + "/c.yaml";
   CalibrationData d = sampleData();
-  d.entries[1].covariance(0, 0) = -1.0;
+  d.entries[1].placeholder = true;  // a placeholder stands for a missing calibration: never stored
   EXPECT_THROW(saveCalibrationFile(path, d), ConfigError);
   EXPECT_TRUE(dir.files().empty());
   d = sampleData();
@@ -394,8 +391,8 @@ TEST(CalibrationFile, RelationsRoundTripAsVersionTwo) {
   expectEntriesEqual(data, back, 1e-12);
   ASSERT_EQ(back.relations.size(), 1u);
   EXPECT_EQ(back.relations[0].name, "second_reference");
-  EXPECT_LE((back.relations[0].relation.translation - r.relation.translation).cwiseAbs().maxCoeff(), 0.0);
-  EXPECT_LE((back.relations[0].relation.covariance - r.relation.covariance).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_LE((back.relations[0].relation.translation() - r.relation.translation()).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_LE((back.relations[0].relation.covariance() - r.relation.covariance()).cwiseAbs().maxCoeff(), 0.0);
   // A relations section in a version 1 file is refused; two relations of one name too.
   expectRefused(edited(text, "version: 2", "version: 1"), {"'relations' needs version 2"});
   data.relations.push_back(r);

@@ -37,12 +37,8 @@ class TempDir {
 SceneConfig defaultScene() { return loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/config/default_scene.yaml"); }
 
 StaticEdge edge(const std::string& parent, const std::string& child, double x) {
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = expSO3(Vec3(0.1, -0.2, 0.3 * x));
-  e.translation = Vec3(x, 2.0 * x, -0.5);
-  e.covariance = Mat6::Identity() * 1e-8;
+  StaticEdge e = StaticEdge::measured(parent, child, expSO3(Vec3(0.1, -0.2, 0.3 * x)), Vec3(x, 2.0 * x, -0.5),
+                                      Mat6::Identity() * 1e-8);
   e.provenance.method = "set_transform";
   e.provenance.date = "2026-12-15T00:00:00Z";
   return e;
@@ -93,9 +89,9 @@ TEST(CalibrationStore, AcceptedWriteIsAppliedPersistedAnnouncedAndAudited) {
   EXPECT_NEAR(f.graph->lookup("pointer", "pointer_tip").T_target_source.translation().x(), 0.01, 1e-15);
   const CalibrationData file = loadCalibrationFile(path);
   ASSERT_NE(file.find("pointer_tip"), nullptr);
-  EXPECT_NEAR(file.find("pointer_tip")->translation.x(), 0.01, 1e-15);
+  EXPECT_NEAR(file.find("pointer_tip")->translation().x(), 0.01, 1e-15);
   bool seen = false;
-  for (const StaticEdge& e : announced) seen = seen || (e.child == "pointer_tip" && e.translation.x() == 0.01);
+  for (const StaticEdge& e : announced) seen = seen || (e.child == "pointer_tip" && e.translation().x() == 0.01);
   EXPECT_TRUE(seen);
   for (const StaticEdge& e : announced) EXPECT_FALSE(e.placeholder) << e.name();  // ct's placeholder not announced
   EXPECT_TRUE(f.store.record("pointer_tip").persisted);
@@ -136,9 +132,17 @@ TEST(CalibrationStore, RootsTrackedBodiesAndPlaceholdersKeepTheSceneStructure) {
   // A loop through a new frame: ct -> lesion, then lesion -> patient_ref's ancestor ... refused by name.
   ASSERT_TRUE(f.write(edge("ct", "lesion", 0.0), true).accepted);
   expectRefused(f.write(edge("lesion", "ct", 0.0), false), {"'ct'", "second parent"});
-  StaticEdge bad = edge("ct", "lesion2", 0.0);
-  bad.covariance(0, 0) = -1.0;
-  expectRefused(f.write(bad, false), {"'ct' -> 'lesion2'", "positive semi-definite"});
+  // A bad covariance cannot make an edge at all (StaticEdge::measured validates it), so none reaches the write path.
+  Mat6 bad = Mat6::Identity() * 1e-8;
+  bad(0, 0) = -1.0;
+  try {
+    (void)StaticEdge::measured("ct", "lesion2", Mat3::Identity(), Vec3::Zero(), bad);
+    ADD_FAILURE() << "a covariance with a negative variance made an edge";
+  } catch (const InvalidInputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("'ct' -> 'lesion2'"), std::string::npos) << m;
+    EXPECT_NE(m.find("positive semi-definite"), std::string::npos) << m;
+  }
   EXPECT_FALSE(f.graph->hasFrame("lesion2"));
 }
 
@@ -290,7 +294,7 @@ TEST(CalibrationStore, FiveGoodBackupsAreKept) {
   for (int k = 1; k <= 8; ++k) ASSERT_TRUE(f.write(edge("pointer", "pointer_tip", 0.001 * k), true).accepted);
   for (int k = 1; k <= kCalibrationBackups; ++k) {
     const CalibrationData b = loadCalibrationFile(calibrationBackupPath(path, k));
-    EXPECT_NEAR(b.find("pointer_tip")->translation.x(), 0.001 * (8 - k), 1e-15) << "backup " << k;
+    EXPECT_NEAR(b.find("pointer_tip")->translation().x(), 0.001 * (8 - k), 1e-15) << "backup " << k;
   }
   struct stat st;
   EXPECT_NE(::stat(calibrationBackupPath(path, kCalibrationBackups + 1).c_str(), &st), 0);
@@ -322,7 +326,7 @@ TEST(CalibrationStore, ConcurrentWritersLeaveGraphFileAndAnnouncementInAgreement
   for (auto& t : clients) t.join();
   EXPECT_EQ(refused.load(), 0);
   const double graph_x = f.graph->lookup("ct", "lesion").T_target_source.translation().x();
-  EXPECT_NEAR(loadCalibrationFile(path).find("lesion")->translation.x(), graph_x, 0.0);
-  EXPECT_NEAR(last_announced.translation.x(), graph_x, 0.0);
+  EXPECT_NEAR(loadCalibrationFile(path).find("lesion")->translation().x(), graph_x, 0.0);
+  EXPECT_NEAR(last_announced.translation().x(), graph_x, 0.0);
   EXPECT_EQ(lineCount(path + ".audit"), 1000u);
 }

@@ -44,11 +44,8 @@ TEST(ConsistencyCheck, ArmedByACaptureConsistentUntilABump) {
   EXPECT_TRUE(m.state(0).consistent);  // an unarmed check never fails
   EXPECT_EQ(m.failingGuard("guarded"), nullptr);
 
-  StaticEdge expected;
-  expected.parent = "patient_ref";
-  expected.child = "patient_ref2";
-  expected.translation = kT2;
-  expected.covariance = Mat6::Identity() * 1e-8;
+  const StaticEdge expected =
+      StaticEdge::measured("patient_ref", "patient_ref2", Mat3::Identity(), kT2, Mat6::Identity() * 1e-8);
   m.setExpected("second_reference", expected);
   EXPECT_FALSE(m.evaluate(0, *graph));
   EXPECT_EQ(m.state(0).status, "OK");
@@ -81,11 +78,8 @@ TEST(ConsistencyCheck, FalseAlarmRateUnderTheModelsNoiseMatchesTheConfidence) {
   const SceneConfig scene = parseSceneConfig(kScene, "scene");
   auto graph = buildFrameGraph(scene, false);
   ConsistencyMonitor m(scene.consistency_checks);
-  StaticEdge expected;
-  expected.parent = "patient_ref";
-  expected.child = "patient_ref2";
-  expected.translation = kT2;
-  expected.covariance = Mat6::Zero();  // an exact expectation: C = C_live alone
+  // An exact expectation: C = C_live alone.
+  const StaticEdge expected = StaticEdge::measured("patient_ref", "patient_ref2", Mat3::Identity(), kT2, Mat6::Zero());
   m.setExpected("second_reference", expected);
   std::mt19937 rng(5);
   std::normal_distribution<double> g(0.0, 1.0);
@@ -117,10 +111,7 @@ TEST(ConsistencyCheck, RelationsArePersistedAndReloaded) {
   const SceneConfig scene = parseSceneConfig(kScene, "scene");
   StoredRelation r;
   r.name = "second_reference";
-  r.relation.parent = "patient_ref";
-  r.relation.child = "patient_ref2";
-  r.relation.translation = kT2;
-  r.relation.covariance = Mat6::Identity() * 2e-8;
+  r.relation = StaticEdge::measured("patient_ref", "patient_ref2", Mat3::Identity(), kT2, Mat6::Identity() * 2e-8);
   r.relation.provenance.method = "capture_relation";
   {
     auto graph = buildFrameGraph(scene, false);
@@ -133,8 +124,8 @@ TEST(ConsistencyCheck, RelationsArePersistedAndReloaded) {
   }
   const CalibrationData file = loadCalibrationFile(path);
   ASSERT_NE(file.findRelation("second_reference"), nullptr);
-  EXPECT_LT((file.findRelation("second_reference")->relation.translation - kT2).norm(), 1e-15);
-  EXPECT_NEAR(file.findRelation("second_reference")->relation.covariance(3, 3), 2e-8, 1e-20);
+  EXPECT_LT((file.findRelation("second_reference")->relation.translation() - kT2).norm(), 1e-15);
+  EXPECT_NEAR(file.findRelation("second_reference")->relation.covariance()(3, 3), 2e-8, 1e-20);
   auto graph = buildFrameGraph(scene, false);
   CalibrationStore store(*graph, scene, path);
   store.load();

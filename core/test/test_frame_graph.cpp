@@ -47,6 +47,11 @@ void expectTransformNear(const UncertainTransform& T, const Eigen::Isometry3d& e
   EXPECT_LE((T.translation() - expected.translation()).cwiseAbs().maxCoeff(), tol);
 }
 
+void expectTransformNear(const UncertainTransform& T, const RigidPose& expected, double tol) {
+  EXPECT_LE((T.rotation() - expected.R).cwiseAbs().maxCoeff(), tol);
+  EXPECT_LE((T.translation() - expected.t).cwiseAbs().maxCoeff(), tol);
+}
+
 double relFrobenius(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B) { return (A - B).norm() / B.norm(); }
 
 std::vector<std::string> names(const FrameGraph&, const LookupResult& r) { return r.path_names; }
@@ -62,7 +67,7 @@ TEST(FrameGraph, CourseNotesToolInPatient) {
   FrameGraph g;
   g.setTracked("B", "G");
   g.setTracked("B", "E");
-  g.addStatic("E", "H", F_EH.linear(), F_EH.translation());
+  g.addStatic(StaticEdge::measured("E", "H", F_EH.linear(), F_EH.translation()));
   g.addTrackedSample("G", 1.0, Mat3(F_BG.linear()), Vec3(F_BG.translation()));
   g.addTrackedSample("E", 1.0, Mat3(F_BE.linear()), Vec3(F_BE.translation()));
 
@@ -73,7 +78,7 @@ TEST(FrameGraph, CourseNotesToolInPatient) {
   expectTransformNear(r.T_target_source, F_GH, 1e-12);
   EXPECT_LT((r.point.point.position - F_GH * q_H).norm(), 1e-12);
   EXPECT_EQ(names(g, r), (std::vector<std::string>{"H", "E", "B", "G"}));
-  EXPECT_DOUBLE_EQ(r.stamp, 1.0);
+  EXPECT_EQ(r.stamp, Stamp(1.0));
 }
 
 // Course notes: an ultrasound target in CT coordinates F_CA = (F_BG F_GC)^-1 F_BD F_DU F_UA
@@ -88,9 +93,9 @@ TEST(FrameGraph, CourseNotesUltrasoundTargetInCt) {
   FrameGraph g;
   g.setTracked("B", "G");
   g.setTracked("B", "D");
-  g.addStatic("G", "C", F_GC.linear(), F_GC.translation());
-  g.addStatic("D", "U", F_DU.linear(), F_DU.translation());
-  g.addStatic("U", "A", F_UA.linear(), F_UA.translation());
+  g.addStatic(StaticEdge::measured("G", "C", F_GC.linear(), F_GC.translation()));
+  g.addStatic(StaticEdge::measured("D", "U", F_DU.linear(), F_DU.translation()));
+  g.addStatic(StaticEdge::measured("U", "A", F_UA.linear(), F_UA.translation()));
   g.addTrackedSample("G", 2.0, Mat3(F_BG.linear()), Vec3(F_BG.translation()));
   g.addTrackedSample("D", 2.0, Mat3(F_BD.linear()), Vec3(F_BD.translation()));
 
@@ -130,7 +135,7 @@ struct UncertainScene {
       g.setTracked(parent[k], child[k]);
       g.addTrackedSample(child[k], 1.0, R[k], t[k], cov[k]);
     }
-    for (int k : {1, 3, 4}) g.addStatic(parent[k], child[k], R[k], t[k], cov[k]);
+    for (int k : {1, 3, 4}) g.addStatic(StaticEdge::measured(parent[k], child[k], R[k], t[k], cov[k]));
   }
   UncertainTransform edge(int k) const { return UncertainTransform::fromMessage(R[k], t[k], cov[k]); }
 };
@@ -230,7 +235,7 @@ TEST(FrameGraph, InterpolationMatchesConstantVelocityMotion) {
     const double t = u(rng);
     const LookupResult r = g.lookup("tracker", "body", t);
     ASSERT_TRUE(r.ok()) << r.message;
-    EXPECT_DOUBLE_EQ(r.stamp, t);
+    EXPECT_EQ(r.stamp, Stamp(t));
     expectTransformNear(r.T_target_source, iso(R_at(t), p_at(t)), 1e-9);
     // Covariance: linear in the message convention between the bracketing samples.
     const double k0 = std::floor((t - 10.0) / dt + 1e-12);
@@ -253,28 +258,28 @@ TEST(FrameGraph, LatestCommonTime) {
   FrameGraph g;
   g.setTracked("tracker", "a");
   g.setTracked("tracker", "b");
-  g.addStatic("a", "a_tip", Mat3::Identity(), Vec3(0, 0, 0.1));
+  g.addStatic(StaticEdge::measured("a", "a_tip", Mat3::Identity(), Vec3(0, 0, 0.1)));
   for (int k = 0; k <= 10; ++k) g.addTrackedSample("a", 1.0 + 0.1 * k, expSO3(Vec3(0, 0, 0.1 * k)), Vec3(k, 0, 0));
   for (int k = 0; k <= 7; ++k) g.addTrackedSample("b", 1.05 + 0.1 * k, Mat3::Identity(), Vec3(0, k, 0));
   const LookupResult r = g.lookup("b", "a_tip");
   ASSERT_TRUE(r.ok()) << r.message;
-  EXPECT_DOUBLE_EQ(r.stamp, 1.75);  // b's newest; a is interpolated there
+  EXPECT_EQ(r.stamp, Stamp(1.75));  // b's newest; a is interpolated there
   const LookupResult explicit_r = g.lookup("b", "a_tip", 1.75);
-  expectTransformNear(r.T_target_source, explicit_r.T_target_source.isometry(), 1e-15);
+  expectTransformNear(r.T_target_source, explicit_r.T_target_source.pose(), 1e-15);
   EXPECT_NEAR(r.T_target_source.translation().x(), 7.5, 1e-9);
   // A static-only chain is time-independent.
   const LookupResult st = g.lookup("a", "a_tip");
   ASSERT_TRUE(st.ok());
   EXPECT_EQ(st.stamp, 0.0);
   // A single edge at time 0 is its newest sample.
-  EXPECT_DOUBLE_EQ(g.lookup("tracker", "a").stamp, 2.0);
+  EXPECT_EQ(g.lookup("tracker", "a").stamp, Stamp(2.0));
 }
 
 // ---------------------------------------------------------------------------------------------------------
 TEST(FrameGraph, TreeStructureRules) {
   FrameGraph g;
-  g.addStatic("a", "b", Mat3::Identity(), Vec3::Zero());
-  g.addStatic("b", "c", Mat3::Identity(), Vec3::Zero());
+  g.addStatic(StaticEdge::measured("a", "b", Mat3::Identity(), Vec3::Zero()));
+  g.addStatic(StaticEdge::measured("b", "c", Mat3::Identity(), Vec3::Zero()));
   auto expectTree = [&](auto&& f, const std::string& n1, const std::string& n2) {
     try {
       f();
@@ -285,19 +290,18 @@ TEST(FrameGraph, TreeStructureRules) {
       EXPECT_NE(m.find("'" + n2 + "'"), std::string::npos) << m;
     }
   };
-  expectTree([&] { g.addStatic("x", "c", Mat3::Identity(), Vec3::Zero()); }, "x", "c");  // second parent
-  expectTree([&] { g.addStatic("c", "a", Mat3::Identity(), Vec3::Zero()); }, "c", "a");  // loop
-  expectTree([&] { g.addStatic("c", "c", Mat3::Identity(), Vec3::Zero()); }, "c", "c");  // self
+  expectTree([&] { g.addStatic(StaticEdge::measured("x", "c", Mat3::Identity(), Vec3::Zero())); }, "x", "c");  // second parent
+  expectTree([&] { g.addStatic(StaticEdge::measured("c", "a", Mat3::Identity(), Vec3::Zero())); }, "c", "a");  // loop
+  expectTree([&] { g.addStatic(StaticEdge::measured("c", "c", Mat3::Identity(), Vec3::Zero())); }, "c", "c");  // self
   expectTree([&] { g.setTracked("tracker", "b"); }, "tracker", "b");                      // b is static
   g.setTracked("tracker", "body");
-  expectTree([&] { g.replaceStatic("x", "body", Mat3::Identity(), Vec3::Zero()); }, "x", "body");
+  expectTree([&] { g.replaceStatic(StaticEdge::measured("x", "body", Mat3::Identity(), Vec3::Zero())); }, "x", "body");
   expectTree([&] { g.setTracked("tracker2", "body"); }, "tracker2", "body");
   expectTree([&] { g.removeEdge("a", "c"); }, "a", "c");
-  expectTree([&] { g.replaceStatic("a", "zzz", Mat3::Identity(), Vec3::Zero()); }, "a", "zzz");
+  expectTree([&] { g.replaceStatic(StaticEdge::measured("a", "zzz", Mat3::Identity(), Vec3::Zero())); }, "a", "zzz");
 
   // Replacement (a re-registration) and removal.
-  g.replaceStatic("a", "b", Mat3::Identity(), Vec3(1, 2, 3), Mat6::Identity() * 1e-6, std::nullopt,
-                  Provenance{"2024-05-01T12:00:00Z", "paired_point", 6, 1e-3, ""});
+  g.replaceStatic(StaticEdge::measured("a", "b", Mat3::Identity(), Vec3(1, 2, 3), Mat6::Identity() * 1e-6, std::nullopt, kDefaultBoundSigmas, Provenance{"2024-05-01T12:00:00Z", "paired_point", 6, 1e-3, ""}));
   const auto edges = g.staticEdges();
   bool found = false;
   for (const StaticEdge& e : edges) {
@@ -306,8 +310,8 @@ TEST(FrameGraph, TreeStructureRules) {
       EXPECT_EQ(e.parent, "a");
       EXPECT_EQ(e.provenance.method, "paired_point");
       EXPECT_EQ(e.provenance.samples, 6);
-      EXPECT_LT((e.covariance - Mat6::Identity() * 1e-6).norm(), 1e-18);
-      EXPECT_LT((e.translation - Vec3(1, 2, 3)).norm(), 1e-15);
+      EXPECT_LT((e.covariance() - Mat6::Identity() * 1e-6).norm(), 1e-18);
+      EXPECT_LT((e.translation() - Vec3(1, 2, 3)).norm(), 1e-15);
     }
   }
   EXPECT_TRUE(found);
@@ -315,11 +319,11 @@ TEST(FrameGraph, TreeStructureRules) {
   g.removeEdge("b", "c");
   EXPECT_EQ(g.tryLookup("a", "c").status, LookupStatus::NotConnected);
   EXPECT_EQ(g.edgeKind("c"), EdgeKind::None);
-  g.addStatic("a", "c", Mat3::Identity(), Vec3::Zero());  // c may get a new parent now
+  g.addStatic(StaticEdge::measured("a", "c", Mat3::Identity(), Vec3::Zero()));  // c may get a new parent now
   EXPECT_EQ(g.tryLookup("b", "c").status, LookupStatus::Ok);
   // Re-parenting by replace must not close a loop.
-  g.addStatic("b", "d", Mat3::Identity(), Vec3::Zero());
-  expectTree([&] { g.replaceStatic("d", "b", Mat3::Identity(), Vec3::Zero()); }, "d", "b");
+  g.addStatic(StaticEdge::measured("b", "d", Mat3::Identity(), Vec3::Zero()));
+  expectTree([&] { g.replaceStatic(StaticEdge::measured("d", "b", Mat3::Identity(), Vec3::Zero())); }, "d", "b");
   EXPECT_EQ(g.trackedEdges().size(), 1u);
 }
 
@@ -341,13 +345,10 @@ TEST(FrameGraph, RepeatedStampReplacesNewestAndCounts) {
 TEST(FrameGraph, PlaceholderEdgesAreUncalibratedUntilReplaced) {
   FrameGraph g;
   g.setTracked("tracker", "patient_ref");
-  StaticEdge ct;
-  ct.parent = "patient_ref";
-  ct.child = "ct";
-  ct.covariance = Mat6::Identity() * 1e-4;
+  StaticEdge ct = StaticEdge::measured("patient_ref", "ct", Mat3::Identity(), Vec3::Zero(), Mat6::Identity() * 1e-4);
   ct.placeholder = true;
   g.addStatic(ct);
-  g.addStatic("ct", "target", Mat3::Identity(), Vec3(0, 0, 0.05));
+  g.addStatic(StaticEdge::measured("ct", "target", Mat3::Identity(), Vec3(0, 0, 0.05)));
   g.addTrackedSample("patient_ref", 1.0, Mat3::Identity(), Vec3::Zero(), Mat6::Identity() * 1e-8);
   LookupResult r = g.tryLookup("tracker", "target");
   ASSERT_EQ(r.status, LookupStatus::Uncalibrated);
@@ -361,8 +362,7 @@ TEST(FrameGraph, PlaceholderEdgesAreUncalibratedUntilReplaced) {
       EXPECT_EQ(f.status, LookupStatus::Uncalibrated);
     }
   }
-  ct.placeholder = false;
-  ct.translation = Vec3(0.1, 0, 0);
+  ct = StaticEdge::measured("patient_ref", "ct", Mat3::Identity(), Vec3(0.1, 0, 0), Mat6::Identity() * 1e-4);
   g.replaceStatic(ct);
   r = g.tryLookup("tracker", "target");
   ASSERT_TRUE(r.ok()) << r.message;
@@ -374,7 +374,7 @@ TEST(FrameGraph, NonFiniteFiguresAreNeverValid) {
   FrameGraph g;
   TrackedEdgeConfig edge;
   g.setTracked("tracker", "a", edge);
-  g.addStatic("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.2));
+  g.addStatic(StaticEdge::measured("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.2)));
   Mat6 huge = Mat6::Identity() * 1e306;
   g.addTrackedSample("a", 1.0, expSO3(Vec3(0.3, 0.2, 0.1)), Vec3(1e3, 0, 0), huge);
   const LookupResult r = g.tryLookup("tracker", "tip", 0.0, Vec3(1e3, 1e3, 1e3));
@@ -402,10 +402,10 @@ TEST(FrameGraph, RotationWarningWhenInterpolatingAcrossLargeRotations) {
 TEST(FrameGraph, BufferStaysBoundedAtOneKilohertz) {
   FrameGraph g;
   TrackedEdgeConfig by_age;
-  by_age.max_age = 1.0;
+  by_age.rules.max_age = 1.0;
   g.setTracked("tracker", "fast", by_age);
   TrackedEdgeConfig by_count;
-  by_count.max_samples = 1000;
+  by_count.rules.max_samples = 1000;
   g.setTracked("tracker", "capped", by_count);
   std::size_t max_fast = 0, max_capped = 0;
   for (int k = 0; k < 60000; ++k) {
@@ -424,7 +424,7 @@ TEST(FrameGraph, BufferStaysBoundedAtOneKilohertz) {
   EXPECT_EQ(max_capped, 1000u);
   const std::vector<TrackedSample> s = g.trackedSamples("fast");
   EXPECT_GE(s.front().stamp, s.back().stamp - 10.0 - 1e-9);
-  EXPECT_DOUBLE_EQ(s.back().stamp, 1000.0 + 59999 * 1e-3);
+  EXPECT_EQ(s.back().stamp, Stamp(1000.0 + 59999 * 1e-3));
   // Order kept across the ring's wrap-around and growth.
   for (std::size_t k = 1; k < s.size(); ++k) ASSERT_GT(s[k].stamp, s[k - 1].stamp);
   // Interpolation still works in the oldest part of the buffer, and beyond it is refused.
@@ -441,11 +441,11 @@ TEST(FrameGraph, MemoAgreesWithUnmemoizedGraph) {
   std::mt19937 rng(41);
   std::uniform_int_distribution<int> op(0, 9);
   TrackedEdgeConfig cfg;
-  cfg.max_age = 0.05;
+  cfg.rules.max_age = 0.05;
   for (FrameGraph* g : {&a, &b}) {
     g->setTracked("tracker", "pointer", cfg);
-    g->addStatic("pointer", "tip", Mat3::Identity(), Vec3(0, 0, 0.1), Mat6::Identity() * 1e-6);
-    g->addStatic("tracker", "ct", Mat3::Identity(), Vec3(1, 0, 0));
+    g->addStatic(StaticEdge::measured("pointer", "tip", Mat3::Identity(), Vec3(0, 0, 0.1), Mat6::Identity() * 1e-6));
+    g->addStatic(StaticEdge::measured("tracker", "ct", Mat3::Identity(), Vec3(1, 0, 0)));
   }
   double t = 1.0;
   int ok = 0, not_ok = 0;
@@ -457,7 +457,7 @@ TEST(FrameGraph, MemoAgreesWithUnmemoizedGraph) {
       if (o <= 3) g->addTrackedSample("pointer", t, R, p);
       if (o == 4) g->setCurrentTime(t + 0.06);
       if (o == 5 && i % 7 == 0) g->markMissing("pointer", t);
-      if (o == 6 && i % 5 == 0) g->replaceStatic("tracker", "ct", R, p);
+      if (o == 6 && i % 5 == 0) g->replaceStatic(StaticEdge::measured("tracker", "ct", R, p));
     }
     if (o <= 5) t += 0.01;
     for (double q : {0.0, t - 0.015}) {
@@ -485,7 +485,7 @@ TEST(FrameGraph, UncalibratedComesBeforeNoDataOnEitherSide) {
   FrameGraph g;
   g.setTracked("tracker", "pointer");
   g.setTracked("tracker", "patient_ref");
-  g.addStatic("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, -0.16));
+  g.addStatic(StaticEdge::measured("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, -0.16)));
   StaticEdge ct;
   ct.parent = "patient_ref";
   ct.child = "ct";

@@ -18,7 +18,7 @@ TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
   FrameGraph g;
   g.setTracked("tracker", "a");
   g.setTracked("tracker", "b");
-  g.addStatic("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.1));
+  g.addStatic(StaticEdge::measured("a", "tip", Mat3::Identity(), Vec3(0, 0, 0.1)));
   for (int k = 0; k < 100; ++k) {
     g.addTrackedSample("a", 50.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
     g.addTrackedSample("b", 50.0 + 0.01 * k, Mat3::Identity(), Vec3::Zero());
@@ -32,7 +32,7 @@ TEST(FrameGraph, TimeJumpBackwardsClearsTrackedBuffersKeepsStatic) {
   // The clock restarts 40 s earlier (a bag restart): every tracked buffer is cleared.
   EXPECT_EQ(g.setCurrentTime(10.0), InsertResult::TimeJumpCleared);
   EXPECT_EQ(g.timeJumps(), 1u);
-  EXPECT_DOUBLE_EQ(g.now(), 10.0);
+  EXPECT_EQ(g.now(), Stamp(10.0));
   EXPECT_EQ(g.trackedSamples("a").size(), 0u);
   EXPECT_EQ(g.trackedSamples("b").size(), 0u);
   EXPECT_EQ(g.tryLookup("b", "tip").status, LookupStatus::NoData);
@@ -56,7 +56,7 @@ TEST(FrameGraph, LaggingBodyDoesNotClearOthersAndGoesStale) {
   config.external_clock = true;
   FrameGraph g(config);
   TrackedEdgeConfig edge;
-  edge.max_age = 0.1;
+  edge.rules.max_age = 0.1;
   edge.default_covariance = Mat6::Identity() * 1e-8;
   g.setTracked("tracker", "a", edge);
   g.setTracked("tracker", "b", edge);
@@ -68,7 +68,7 @@ TEST(FrameGraph, LaggingBodyDoesNotClearOthersAndGoesStale) {
   const LookupResult r = g.tryLookup("tracker", "b");
   EXPECT_EQ(r.status, LookupStatus::Stale);
   EXPECT_NEAR(r.age, 5.0, 1e-9);
-  EXPECT_DOUBLE_EQ(r.stamp, 100.0);  // a failure carries the time it was judged at
+  EXPECT_EQ(r.stamp, Stamp(100.0));  // a failure carries the time it was judged at
 }
 
 TEST(FrameGraph, FutureStampsAreRefusedAgainstAnExternalClock) {
@@ -82,7 +82,7 @@ TEST(FrameGraph, FutureStampsAreRefusedAgainstAnExternalClock) {
   g.setTracked("tracker", "b", edge);
   // Before the clock runs (now 0, sim time before the first /clock) nothing can be judged: accepted.
   EXPECT_EQ(g.addTrackedSample("a", 1e6, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);
-  EXPECT_DOUBLE_EQ(g.now(), 0.0);  // samples do not move an external clock
+  EXPECT_EQ(g.now(), Stamp(0.0));  // samples do not move an external clock
   g.setCurrentTime(2e6);
   g.addTrackedSample("a", 2e6, Mat3::Identity(), Vec3::Zero());
   EXPECT_EQ(g.addTrackedSample("b", 2e6 + 0.4, Mat3::Identity(), Vec3::Zero()), InsertResult::Inserted);

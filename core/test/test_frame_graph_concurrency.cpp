@@ -26,12 +26,12 @@ TEST(FrameGraphConcurrency, FourWritersFourReadersNoTornReads) {
   constexpr int kSamples = 20000;
   FrameGraph g;
   TrackedEdgeConfig cfg;
-  cfg.max_age = 1e6;           // staleness is not what this test is about
-  cfg.buffer_duration = 1.0;   // 1000 samples: writers prune while readers read
+  cfg.rules.max_age = 1e6;           // staleness is not what this test is about
+  cfg.rules.buffer_duration = 1.0;   // 1000 samples: writers prune while readers read
   cfg.default_covariance = Mat6::Identity() * 1e-6;
   for (int k = 0; k < kBodies; ++k) {
     g.setTracked("tracker", "body" + std::to_string(k), cfg);
-    g.addStatic("body" + std::to_string(k), "tip" + std::to_string(k), Mat3::Identity(), Vec3(0, 0, 0.1));
+    g.addStatic(StaticEdge::measured("body" + std::to_string(k), "tip" + std::to_string(k), Mat3::Identity(), Vec3(0, 0, 0.1)));
   }
   std::atomic<int> writers_left{kBodies};
   std::atomic<long> writes{0}, reads{0}, bad{0}, failed{0};
@@ -84,7 +84,7 @@ TEST(FrameGraphConcurrency, FourWritersFourReadersNoTornReads) {
   for (const TrackedEdgeInfo& e : g.trackedEdges()) {
     const std::vector<TrackedSample> s = g.trackedSamples(e.child);
     EXPECT_LE(s.back().stamp - s.front().stamp, 1.0 + 1e-9);
-    EXPECT_DOUBLE_EQ(s.back().stamp, 1000.0 + 1e-3 * kSamples);
+    EXPECT_EQ(s.back().stamp, Stamp(1000.0 + 1e-3 * kSamples));
   }
 }
 
@@ -92,13 +92,12 @@ TEST(FrameGraphConcurrency, FourWritersFourReadersNoTornReads) {
 // edge, never a mixture.
 TEST(FrameGraphConcurrency, ReplaceStaticWhileReading) {
   FrameGraph g;
-  g.addStatic("patient_ref", "ct", Mat3::Identity(), Vec3(0, 0, 0));
+  g.addStatic(StaticEdge::measured("patient_ref", "ct", Mat3::Identity(), Vec3(0, 0, 0)));
   std::atomic<bool> stop{false};
   std::atomic<long> bad{0}, reads{0};
   std::thread writer([&] {
     for (int n = 1; !stop.load(); ++n) {
-      g.replaceStatic("patient_ref", "ct", expSO3(Vec3(0, 0, 1e-3 * n)), Vec3(n, 2.0 * n, 0),
-                      Mat6::Identity() * (1e-8 * n));
+      g.replaceStatic(StaticEdge::measured("patient_ref", "ct", expSO3(Vec3(0, 0, 1e-3 * n)), Vec3(n, 2.0 * n, 0), Mat6::Identity() * (1e-8 * n)));
       if (n % 16 == 0) (void)g.listFrames();
     }
   });

@@ -16,11 +16,11 @@ class FrameGraphStatus : public ::testing::Test {
  protected:
   void SetUp() override {
     TrackedEdgeConfig cfg;
-    cfg.max_age = 0.2;
+    cfg.rules.max_age = 0.2;
     g.setTracked("tracker", "pointer", cfg);
     g.setTracked("tracker", "patient_ref", cfg);
-    g.addStatic("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, 0.15));
-    g.addStatic("patient_ref", "ct", Mat3::Identity(), Vec3(0.1, 0, 0));
+    g.addStatic(StaticEdge::measured("pointer", "pointer_tip", Mat3::Identity(), Vec3(0, 0, 0.15)));
+    g.addStatic(StaticEdge::measured("patient_ref", "ct", Mat3::Identity(), Vec3(0.1, 0, 0)));
     g.addFrame("island");
     for (int k = 0; k <= 100; ++k) {
       const double t = 100.0 + 0.01 * k;
@@ -44,7 +44,7 @@ TEST_F(FrameGraphStatus, OkHasEmptyMessage) {
   const LookupResult r = g.tryLookup("ct", "pointer_tip");
   EXPECT_EQ(r.status, LookupStatus::Ok);
   EXPECT_TRUE(r.message.empty());
-  EXPECT_DOUBLE_EQ(r.stamp, 101.0);
+  EXPECT_EQ(r.stamp, Stamp(101.0));
 }
 
 TEST_F(FrameGraphStatus, UnknownFrame) {
@@ -113,9 +113,9 @@ TEST_F(FrameGraphStatus, StaleExplicitTimeFarAfterNewest) {
 TEST_F(FrameGraphStatus, Extrapolation) {
   LookupResult r = g.tryLookup("ct", "pointer_tip", 101.05);  // after newest, within max_age
   ASSERT_EQ(r.status, LookupStatus::Extrapolation);
-  EXPECT_DOUBLE_EQ(r.requested_time, 101.05);
-  EXPECT_DOUBLE_EQ(r.available_begin, 100.0);
-  EXPECT_DOUBLE_EQ(r.available_end, 101.0);
+  EXPECT_EQ(r.requested_time, Stamp(101.05));
+  EXPECT_EQ(r.available_begin, Stamp(100.0));
+  EXPECT_EQ(r.available_end, Stamp(101.0));
   r = g.tryLookup("ct", "pointer_tip", 99.0);  // before oldest
   ASSERT_EQ(r.status, LookupStatus::Extrapolation);
   EXPECT_NE(r.message.find("extrapolate"), std::string::npos);
@@ -124,15 +124,15 @@ TEST_F(FrameGraphStatus, Extrapolation) {
 
 TEST_F(FrameGraphStatus, Gap) {
   TrackedEdgeConfig cfg;
-  cfg.max_interpolation_gap = 0.5;
-  cfg.max_age = 5.0;
+  cfg.rules.max_interpolation_gap = 0.5;
+  cfg.rules.max_age = 5.0;
   g.setTracked("tracker", "probe", cfg);
   g.addTrackedSample("probe", 100.0, Mat3::Identity(), Vec3::Zero());
   g.addTrackedSample("probe", 101.0, Mat3::Identity(), Vec3::Zero());
   const LookupResult r = g.tryLookup("tracker", "probe", 100.5);
   ASSERT_EQ(r.status, LookupStatus::Gap);
-  EXPECT_DOUBLE_EQ(r.available_begin, 100.0);
-  EXPECT_DOUBLE_EQ(r.available_end, 101.0);
+  EXPECT_EQ(r.available_begin, Stamp(100.0));
+  EXPECT_EQ(r.available_end, Stamp(101.0));
   expectThrows<ExtrapolationError>("tracker", "probe", 100.5, "gap");
 }
 
@@ -196,7 +196,7 @@ TEST_F(FrameGraphStatus, BadTrackerInputIsTypedAndNamed) {
   EXPECT_THROW(g.addTrackedSample("nope", 101.5, Mat3::Identity(), Vec3::Zero()), UnknownFrameError);
   EXPECT_THROW(g.addTrackedSample("ct", 101.5, Mat3::Identity(), Vec3::Zero()), TreeStructureError);
   EXPECT_THROW(g.addTrackedSample("pointer", 101.5, Quat(0.5, 0.5, 0.5, 0.6), Vec3::Zero()), InvalidInputError);
-  EXPECT_THROW(g.addStatic("a", "", Mat3::Identity(), Vec3::Zero()), InvalidInputError);
+  EXPECT_THROW(g.addStatic(StaticEdge::measured("a", "", Mat3::Identity(), Vec3::Zero())), InvalidInputError);
   // The edge is unchanged by refused samples.
   EXPECT_EQ(g.trackedSamples("pointer").size(), 101u);
 }

@@ -96,7 +96,7 @@ TEST(KinematicChainParse, JointsLinksOriginsAxesAndLimitsAsTheUrdfStates) {
   EXPECT_EQ(sub.linkNames(), (std::vector<std::string>{"b", "c", "d", "e"}));
   const KinematicChain empty = KinematicChain::fromUrdfFile(urdfPath(kMixed), "c", "c");
   EXPECT_EQ(empty.joints().size(), 0u);
-  EXPECT_TRUE(empty.forwardKinematics(Eigen::VectorXd(0)).isApprox(Eigen::Isometry3d::Identity()));
+  EXPECT_TRUE(empty.forwardKinematics(Eigen::VectorXd(0)).isApprox(RigidPose()));
 
   // The arm: six revolute joints, three fixed to the probe tip.
   const KinematicChain arm = KinematicChain::fromUrdfFile(urdfPath(kArm), "base_link", "probe_tip");
@@ -124,17 +124,17 @@ TEST(KinematicChainPlanar, PoseMatchesTheClosedForm) {
     const double t1 = angle(rng), t2 = angle(rng), t3 = angle(rng);
     Eigen::VectorXd q(3);
     q << t1, t2, t3;
-    const Eigen::Isometry3d T = chain.forwardKinematics(q);
+    const RigidPose T = chain.forwardKinematics(q);
     const double x = kL[0] * std::cos(t1) + kL[1] * std::cos(t1 + t2) + kL[2] * std::cos(t1 + t2 + t3);
     const double y = kL[0] * std::sin(t1) + kL[1] * std::sin(t1 + t2) + kL[2] * std::sin(t1 + t2 + t3);
-    EXPECT_NEAR(T.translation().x(), x, 1e-15);
-    EXPECT_NEAR(T.translation().y(), y, 1e-15);
-    EXPECT_NEAR(T.translation().z(), 0.0, 1e-15);
-    EXPECT_LE((T.linear() - rodrigues(Vec3::UnitZ(), t1 + t2 + t3)).norm(), 1e-15);
+    EXPECT_NEAR(T.t.x(), x, 1e-15);
+    EXPECT_NEAR(T.t.y(), y, 1e-15);
+    EXPECT_NEAR(T.t.z(), 0.0, 1e-15);
+    EXPECT_LE((T.R - rodrigues(Vec3::UnitZ(), t1 + t2 + t3)).norm(), 1e-15);
     // The uncertain transform carries the same pose.
     const UncertainTransform U = chain.transform(q);
-    EXPECT_LE((U.translation() - T.translation()).norm(), 1e-15);
-    EXPECT_LE((U.rotation() - T.linear()).norm(), 1e-15);
+    EXPECT_LE((U.translation() - T.t).norm(), 1e-15);
+    EXPECT_LE((U.rotation() - T.R).norm(), 1e-15);
   }
 }
 
@@ -252,16 +252,16 @@ TEST(KinematicChainKdl, ForwardKinematicsAgreesWithKdlOnRandomJointValues) {
       q_kdl.data = q;
       KDL::Frame F;
       ASSERT_GE(solver.JntToCart(q_kdl, F), 0);
-      const Eigen::Isometry3d T = chain.forwardKinematics(q);
+      const RigidPose T = chain.forwardKinematics(q);
       double err = 0.0;
       for (int r = 0; r < 3; ++r) {
-        err = std::max(err, std::abs(T.translation()[r] - F.p(r)));
-        for (int k = 0; k < 3; ++k) err = std::max(err, std::abs(T.linear()(r, k) - F.M(r, k)));
+        err = std::max(err, std::abs(T.t[r] - F.p(r)));
+        for (int k = 0; k < 3; ++k) err = std::max(err, std::abs(T.R(r, k) - F.M(r, k)));
       }
       EXPECT_LE(err, 1e-12) << c[0] << " " << c[1] << " -> " << c[2];
       const UncertainTransform U = chain.transform(q);
-      EXPECT_LE((U.translation() - T.translation()).norm(), 1e-12);
-      EXPECT_LE((U.rotation() - T.linear()).norm(), 1e-12);
+      EXPECT_LE((U.translation() - T.t).norm(), 1e-12);
+      EXPECT_LE((U.rotation() - T.R).norm(), 1e-12);
     }
   }
 }

@@ -75,8 +75,8 @@ TEST(KinematicEdges, LookupThroughTheChainEqualsTheChainComposition) {
   ASSERT_EQ(arm.insert(*f.graph, 10.0, kJoints, q(1.0)), JointStateOutcome::Accepted);
   const LookupResult r = f.graph->lookup("tracker", "probe_tip", 0.0, Vec3(0.0, 0.0, 0.01));
   const UncertainTransform T_tracker_base = UncertainTransform::fromMessage(
-      f.scene.findStaticEdge("base_link")->rotation, f.scene.findStaticEdge("base_link")->translation,
-      f.scene.findStaticEdge("base_link")->covariance);
+      f.scene.findStaticEdge("base_link")->rotation(), f.scene.findStaticEdge("base_link")->translation(),
+      f.scene.findStaticEdge("base_link")->covariance());
   const UncertainTransform expected = T_tracker_base * arm.chain().transform(kJoints, q(1.0));
   EXPECT_LT((r.T_target_source.rotation() - expected.rotation()).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((r.T_target_source.translation() - expected.translation()).norm(), 1e-12);
@@ -84,7 +84,7 @@ TEST(KinematicEdges, LookupThroughTheChainEqualsTheChainComposition) {
   const PointErrorReport rep = pointErrorReport(expected, Vec3(0.0, 0.0, 0.01));
   EXPECT_NEAR(r.point.position.worst_case, rep.position.worst_case, 1e-12);
   EXPECT_NEAR(r.point.position.rms, rep.position.rms, 1e-12);
-  EXPECT_DOUBLE_EQ(r.stamp, 10.0);
+  EXPECT_EQ(r.stamp, Stamp(10.0));
 }
 
 TEST(KinematicEdges, ReadingsAreInterpolatedAndFollowTheTimeRules) {

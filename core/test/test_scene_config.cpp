@@ -68,7 +68,7 @@ TEST(SceneConfig, DefaultSceneLoads) {
   EXPECT_EQ(s.findFrame("us_image")->parent, "us_probe");
   EXPECT_EQ(s.findFrame("ct")->parent, "patient_ref");
   EXPECT_TRUE(s.findStaticEdge("ct")->placeholder);
-  EXPECT_TRUE(s.findStaticEdge("ct")->rotation.isApprox(Mat3::Identity()));
+  EXPECT_TRUE(s.findStaticEdge("ct")->rotation().isApprox(Mat3::Identity()));
   const WatchConfig* w = s.findWatch("pointer_tip_in_ct");
   ASSERT_NE(w, nullptr);
   EXPECT_EQ(w->target, "ct");
@@ -112,9 +112,9 @@ TEST(SceneConfig, ParsesEveryFieldOfAMinimalScene) {
   EXPECT_EQ(probe->frame_id, "ndi");
   const auto* tip = s.findStaticEdge("tip");
   ASSERT_NE(tip, nullptr);
-  EXPECT_TRUE(tip->translation.isApprox(Vec3(0.01, 0.02, -0.15)));
-  EXPECT_NEAR((tip->rotation * Vec3::UnitX() - Vec3::UnitY()).norm(), 0.0, 1e-12);  // yaw 90 deg
-  EXPECT_NEAR(tip->covariance(2, 2), 1e-8, 1e-20);
+  EXPECT_TRUE(tip->translation().isApprox(Vec3(0.01, 0.02, -0.15)));
+  EXPECT_NEAR((tip->rotation() * Vec3::UnitX() - Vec3::UnitY()).norm(), 0.0, 1e-12);  // yaw 90 deg
+  EXPECT_NEAR(tip->covariance()(2, 2), 1e-8, 1e-20);
   ASSERT_TRUE(tip->bounds.has_value());
   EXPECT_DOUBLE_EQ((*tip->bounds)(0), 0.001);
   const auto* w = s.findWatch("tip_in_tracker");
@@ -132,7 +132,7 @@ TEST(SceneConfig, QuaternionIsXyzwAndNearUnitIsNormalised) {
   // 90 deg about z: (x, y, z, w) = (0, 0, sin 45, cos 45), written with 4 digits (norm 0.99999).
   const SceneConfig s = parseSceneConfig(
       kRoot + "static_edges:\n  - {parent: tracker, child: a, quaternion: [0, 0, 0.7071, 0.7071]}\n", "scene");
-  const Mat3& R = s.findStaticEdge("a")->rotation;
+  const Mat3& R = s.findStaticEdge("a")->rotation();
   EXPECT_NEAR((R * Vec3::UnitX() - Vec3::UnitY()).norm(), 0.0, 1e-12);
   EXPECT_NEAR((R.transpose() * R - Mat3::Identity()).norm(), 0.0, 1e-12);
 }

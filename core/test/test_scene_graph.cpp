@@ -21,8 +21,8 @@ TEST(SceneGraph, DefaultSceneBuildsItsTree) {
   for (const TrackedEdgeInfo& e : graph->trackedEdges()) {
     const TrackedBodyConfig* b = scene.findTrackedBody(e.child);
     ASSERT_NE(b, nullptr);
-    EXPECT_DOUBLE_EQ(e.config.max_age, b->max_age);
-    EXPECT_DOUBLE_EQ(e.config.max_interpolation_gap, scene.interpolation.max_gap);
+    EXPECT_DOUBLE_EQ(e.config.rules.max_age, b->max_age);
+    EXPECT_DOUBLE_EQ(e.config.rules.max_interpolation_gap, scene.interpolation.max_gap);
     EXPECT_DOUBLE_EQ(e.config.max_rotation_warning, scene.interpolation.max_rotation_warning);
   }
   const LookupResult tip = graph->lookup("pointer", "pointer_tip");

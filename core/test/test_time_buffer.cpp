@@ -34,7 +34,7 @@ void expectPayloads(const TimeBuffer<Reading>& b, long first, long last) {
   ASSERT_EQ(s.size(), static_cast<std::size_t>(last - first));
   for (std::size_t i = 0; i < s.size(); ++i) {
     ASSERT_EQ(s[i].payload, first + static_cast<long>(i)) << "at " << i;
-    ASSERT_DOUBLE_EQ(s[i].stamp, 1.0 + 1e-3 * s[i].payload);
+    ASSERT_EQ(s[i].stamp, Stamp(1.0 + 1e-3 * s[i].payload));
   }
 }
 
@@ -87,7 +87,7 @@ TEST(TimeBuffer, ReconfigureKeepsTheNewestSamples) {
 TEST(TimeBuffer, AbsurdMaxSamplesIsRefusedByName) {
   FrameGraph g;
   TrackedEdgeConfig c;
-  c.max_samples = kMaxBufferSamples + 1;
+  c.rules.max_samples = kMaxBufferSamples + 1;
   try {
     g.setTracked("tracker", "pointer", c);
     FAIL() << "max_samples above the limit was accepted";
@@ -95,6 +95,6 @@ TEST(TimeBuffer, AbsurdMaxSamplesIsRefusedByName) {
     EXPECT_NE(std::string(e.what()).find("max_samples"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find(std::to_string(kMaxBufferSamples + 1)), std::string::npos) << e.what();
   }
-  c.max_samples = kMaxBufferSamples;
+  c.rules.max_samples = kMaxBufferSamples;
   EXPECT_NO_THROW(g.setTracked("tracker", "pointer", c));
 }

@@ -1,5 +1,7 @@
 // Message <-> core conversions (see include/surgnav/ros/conversions.h).
-#include "surgnav/ros/conversions.h"
+#include "surgnav/ros/conversions_geometry.h"
+
+#include "surgnav/core/format.h"
 
 #include <algorithm>
 #include <cmath>
@@ -13,7 +15,7 @@
 
 namespace surgnav::ros_conv {
 
-using detail::fmt;
+
 using detail::stampOrZero;
 
 namespace {
@@ -41,38 +43,17 @@ Vec3 checkedVector(double x, double y, double z, double scale, const std::string
   return scaled;
 }
 
-std::string joinWarnings(const std::vector<std::string>& warnings) {
-  std::string out;
-  for (const std::string& w : warnings) {
-    if (!out.empty()) out += "; ";
-    out += w;
-  }
-  return out;
-}
-
 geometry_msgs::Quaternion quaternionMsgFromMatrix(const Mat3& R) { return toQuaternionMsg(quaternionFromMatrix(R)); }
-
-// Path names from target to source (the core stores source ... target).
-std::vector<std::string> pathTargetToSource(const LookupResult& r) {
-  return std::vector<std::string>(r.path_names.rbegin(), r.path_names.rend());
-}
 
 }  // namespace
 
 namespace detail {
 
-std::string fmt(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
-
-ros::Time stampOrZero(double seconds) {
-  if (!std::isfinite(seconds) || seconds < 0.0 ||
-      seconds >= static_cast<double>(std::numeric_limits<std::uint32_t>::max())) {
+ros::Time stampOrZero(Stamp t) {
+  if (!t.valid() || t.ns() < 0 || t.ns() / 1000000000 > std::numeric_limits<std::uint32_t>::max()) {
     return ros::Time(0, 0);
   }
-  return toRosTime(seconds);
+  return toRosTime(t);
 }
 
 }  // namespace detail
@@ -278,15 +259,10 @@ StaticEdge toStaticEdge(const std::string& parent, const std::string& child, con
                         const boost::array<double, 36>& covariance, const boost::array<double, 6>& bounds,
                         const std::string& what, double unit_tolerance) {
   const RigidPose T = toRigid(tf, what, 1.0, unit_tolerance);
-  StaticEdge e;
-  e.parent = parent;
-  e.child = child;
-  e.rotation = T.R;
-  e.translation = T.t;
-  e.covariance = toMat6(covariance);
   const Vec6 b = toVec6(bounds);
-  if (!b.isZero(0.0)) e.bounds = b;
-  return e;
+  // Validates the covariance and the bounds, naming the edge and the field.
+  return StaticEdge::measured(parent, child, T.R, T.t, toMat6(covariance),
+                              b.isZero(0.0) ? std::nullopt : std::optional<Vec6>(b));
 }
 
 geometry_msgs::TransformStamped toTransformStamped(const RigidPose& T, const std::string& parent,
@@ -304,171 +280,22 @@ geometry_msgs::TransformStamped toTransformStamped(const StaticEdge& edge, const
   ts.header.frame_id = edge.parent;
   ts.header.stamp = stamp;
   ts.child_frame_id = edge.child;
-  ts.transform = toTransformMsg(edge.rotation, edge.translation);
+  ts.transform = toTransformMsg(edge.rotation(), edge.translation());
   return ts;
-}
-
-// ----- tracker input -----
-
-TrackerMessage toTrackerMessage(const std_msgs::Header& header, const geometry_msgs::Pose& pose,
-                                const boost::array<double, 36>* covariance, double receive_time) {
-  TrackerMessage m;
-  m.frame_id = &header.frame_id;
-  m.stamp = header.stamp.isZero() ? 0.0 : header.stamp.toSec();
-  m.receive_time = receive_time;
-  m.position = Vec3(pose.position.x, pose.position.y, pose.position.z);
-  m.q_xyzw = Eigen::Vector4d(pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w);
-  m.covariance = covariance ? covariance->data() : nullptr;
-  return m;
 }
 
 // ----- time -----
 
-double toSeconds(const ros::Time& t) { return t.toSec(); }
+Stamp toStamp(const ros::Time& t) { return Stamp::fromNs(static_cast<std::int64_t>(t.toNSec())); }
 
-ros::Time toRosTime(double seconds) {
-  if (!std::isfinite(seconds)) throw InvalidInputError("time is not finite: " + fmt(seconds));
-  if (seconds < 0.0) throw InvalidInputError("time must be >= 0 s, got " + fmt(seconds));
-  if (seconds >= static_cast<double>(std::numeric_limits<std::uint32_t>::max())) {
-    throw InvalidInputError("time " + fmt(seconds) + " s is beyond the range of ros::Time");
+ros::Time toRosTime(Stamp t) {
+  if (!t.valid()) throw InvalidInputError("time is not finite or out of range");
+  if (t.ns() < 0) throw InvalidInputError("time must be >= 0 s, got " + toString(t));
+  const std::int64_t sec = t.ns() / 1000000000;
+  if (sec > std::numeric_limits<std::uint32_t>::max()) {
+    throw InvalidInputError("time " + toString(t) + " s is beyond the range of ros::Time");
   }
-  std::uint32_t sec = static_cast<std::uint32_t>(std::floor(seconds));
-  double frac_ns = std::round((seconds - static_cast<double>(sec)) * 1e9);
-  if (frac_ns >= 1e9) {
-    frac_ns -= 1e9;
-    ++sec;
-  }
-  return ros::Time(sec, static_cast<std::uint32_t>(frac_ns));
-}
-
-// ----- lookups and error bounds -----
-
-std::string errorBoundStatus(LookupStatus status) {
-  using EB = surgnav::ErrorBound;
-  switch (status) {
-    case LookupStatus::Ok: return EB::STATUS_OK;
-    case LookupStatus::InvalidArgument:
-    case LookupStatus::NonFinite: return EB::STATUS_ERROR;
-    case LookupStatus::UnknownFrame: return EB::STATUS_UNKNOWN_FRAME;
-    case LookupStatus::NotConnected: return EB::STATUS_NOT_CONNECTED;
-    case LookupStatus::Uncalibrated: return EB::STATUS_UNCALIBRATED;
-    case LookupStatus::Inconsistent: return EB::STATUS_INCONSISTENT;
-    case LookupStatus::NoData: return EB::STATUS_NO_DATA;
-    case LookupStatus::Stale: return EB::STATUS_STALE;
-    case LookupStatus::Missing: return EB::STATUS_MISSING;
-    // GAP: the bracketing samples are too far apart to interpolate; like extrapolation, the time is refused
-    // rather than guessed (the core throws ExtrapolationError for both). The message says which.
-    case LookupStatus::Extrapolation:
-    case LookupStatus::Gap: return EB::STATUS_EXTRAPOLATION;
-  }
-  return EB::STATUS_ERROR;
-}
-
-namespace {
-// The figures both LookupPose and ErrorBound carry, from one result.
-template <class M>
-void copyFigures(const LookupResult& r, M& m) {
-  m.point_covariance = toArray9(r.point.point.covariance);
-  m.rms = r.point.position.rms;
-  m.bound = r.point.position.bound;
-  m.worst_case = r.point.position.worst_case;
-  m.confidence = r.point.position.confidence;
-  m.rotation_rms = r.point.orientation.rms;
-  m.rotation_bound = r.point.orientation.bound;
-  m.rotation_worst_case = r.point.orientation.worst_case;
-}
-}  // namespace
-
-void fillLookupResponse(const LookupResult& r, const std::string& target, const std::string& source,
-                        surgnav::LookupPose::Response& res) {
-  res = surgnav::LookupPose::Response();
-  res.success = r.ok();
-  res.message = r.ok() ? r.warning : r.message;
-  res.status = errorBoundStatus(r.status);
-  res.transform.header.frame_id = target;
-  res.transform.child_frame_id = source;
-  res.path = pathTargetToSource(r);
-  if (!r.ok()) return;  // numbers stay 0: not meaningful
-  const UncertainTransform& T = r.T_target_source;
-  res.transform.header.stamp = stampOrZero(r.stamp);
-  res.transform.transform = toTransformMsg(T.rotation(), T.translation());
-  res.covariance = toArray36(T.messageCovariance());
-  res.point_in_target = toPointMsg(r.point.point.position);
-  copyFigures(r, res);
-}
-
-void fillErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
-                    const std::string& source, const Vec3& point_source, double confidence, surgnav::ErrorBound& eb) {
-  // Every field is assigned (strings and the path by assignment, which keeps their storage).
-  eb.header.frame_id = target;
-  eb.header.stamp = stampOrZero(r.stamp);
-  eb.name = watch_name;
-  eb.target_frame = target;
-  eb.source_frame = source;
-  eb.point_in_source = toPointMsg(point_source);
-  eb.valid = r.ok();
-  eb.status = errorBoundStatus(r.status);
-  eb.message = r.ok() ? r.warning : r.message;
-  eb.path.assign(r.path_names.rbegin(), r.path_names.rend());
-  if (!eb.valid) {  // numbers 0: not meaningful
-    eb.point = geometry_msgs::Point();
-    eb.transform = geometry_msgs::Transform();
-    eb.pose_covariance.fill(0.0);
-    eb.point_covariance.fill(0.0);
-    eb.rms = eb.bound = eb.worst_case = eb.rotation_rms = eb.rotation_bound = eb.rotation_worst_case = 0.0;
-    eb.confidence = confidence;
-    return;
-  }
-  const UncertainTransform& T = r.T_target_source;
-  eb.point = toPointMsg(r.point.point.position);
-  eb.transform = toTransformMsg(T.rotation(), T.translation());
-  eb.pose_covariance = toArray36(T.messageCovariance());
-  copyFigures(r, eb);
-}
-
-surgnav::ErrorBound toErrorBound(const LookupResult& r, const std::string& watch_name, const std::string& target,
-                                 const std::string& source, const Vec3& point_source, double confidence) {
-  surgnav::ErrorBound eb;
-  fillErrorBound(r, watch_name, target, source, point_source, confidence, eb);
-  return eb;
-}
-
-// ----- registration / pivot calibration -----
-
-void fillRegisterResponse(const RegistrationResult& r, surgnav::RegisterPoints::Response& res) {
-  res.success = true;
-  res.message = joinWarnings(r.warnings);
-  const UncertainTransform& T = r.T_fixed_moving;
-  res.transform = toTransformMsg(T.rotation(), T.translation());
-  res.covariance = toArray36(T.messageCovariance());
-  res.fre_rms = r.fre_rms;
-  res.residuals.clear();
-  res.residuals.reserve(r.residuals.size());
-  for (const Vec3& ri : r.residuals) res.residuals.push_back(ri.norm());
-  res.tre_rms.clear();
-  res.targets_in_fixed.clear();
-  res.tre_rms.reserve(r.targets.size());
-  res.targets_in_fixed.reserve(r.targets.size());
-  for (const TargetError& te : r.targets) {
-    res.tre_rms.push_back(te.tre_rms);
-    res.targets_in_fixed.push_back(toPointMsg(te.position_fixed));
-  }
-  res.fle_rms_used = r.fle_rms_used;
-  res.stored = false;
-}
-
-void fillPivotResponse(const PivotCalibrationResult& r, surgnav::CalibratePivot::Response& res) {
-  res.success = true;
-  res.message = joinWarnings(r.warnings);
-  res.tip_offset = toVector3Msg(r.tip_offset);
-  res.pivot_point = toVector3Msg(r.pivot_point);
-  res.residual_rms = r.residual_rms;
-  res.tip_covariance = toArray9(r.tip_covariance);
-  res.poses_used = static_cast<std::uint32_t>(std::max(0, r.poses_used));
-  res.poses_rejected = static_cast<std::uint32_t>(std::max(0, r.poses_rejected));
-  res.angular_spread = r.angular_spread;
-  res.condition_number = r.condition_number;
-  res.stored = false;
+  return ros::Time(static_cast<std::uint32_t>(sec), static_cast<std::uint32_t>(t.ns() % 1000000000));
 }
 
 }  // namespace surgnav::ros_conv

@@ -3,13 +3,11 @@
 
 #include <ros/time.h>
 
-#include <string>
+#include "surgnav/core/time.h"
 
 namespace surgnav::ros_conv::detail {
 
-/// A number as the messages' text fields show it (ostream default precision).
-std::string fmt(double v);
-/// A core time (s) as a ROS time; 0 for a time a ros::Time cannot hold (NaN, negative, past 2106).
-ros::Time stampOrZero(double seconds);
+/// A core time as a ROS time; 0 for a time a ros::Time cannot hold (invalid, negative, past 2106).
+ros::Time stampOrZero(Stamp t);
 
 }  // namespace surgnav::ros_conv::detail

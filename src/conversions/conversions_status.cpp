@@ -1,13 +1,16 @@
 // Message conversions of the listings and diagnostics: FrameStatus, Consistency and the DiagnosticStatus of a
-// tracked body, a consistency check and a kinematic chain (declared in include/surgnav/ros/conversions.h).
+// tracked body, a consistency check and a kinematic chain (declared in include/surgnav/ros/conversions_status.h).
 #include <string>
 
-#include "surgnav/ros/conversions.h"
+#include "surgnav/ros/conversions_status.h"
+#include "surgnav/ros/conversions_session.h"
+
+#include "surgnav/core/format.h"
 #include "conversions_detail.h"
 
 namespace surgnav::ros_conv {
 
-using detail::fmt;
+
 using detail::stampOrZero;
 
 surgnav::FrameStatus toFrameStatus(const FrameInfo& f, const std::string& topic, const EdgeRecord& record) {
@@ -134,6 +137,16 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& h) {
   status.values.push_back(keyValue("lost (joint absent or NaN)", n(h.lost)));
   status.values.push_back(keyValue("rejected", n(h.rejected)));
   status.values.push_back(keyValue("last problem", h.last_problem));
+  return status;
+}
+
+diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CalibrationHealth& h) {
+  diagnostic_msgs::DiagnosticStatus status;
+  status.name = "surgnav: calibration";
+  status.hardware_id = h.path.empty() ? "(none)" : h.path;
+  status.level = h.error ? diagnostic_msgs::DiagnosticStatus::ERROR : diagnostic_msgs::DiagnosticStatus::OK;
+  status.message = h.message;
+  for (const auto& [key, value] : h.values) status.values.push_back(keyValue(key, value));
   return status;
 }
 

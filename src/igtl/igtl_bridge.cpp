@@ -11,6 +11,7 @@
 
 #include "surgnav/IgtlPoints.h"
 #include "surgnav/core/errors.h"
+#include "surgnav/ros/conversions_geometry.h"
 
 namespace surgnav {
 
@@ -167,16 +168,6 @@ void IgtlBridge::startServer(const IgtlServer::Options& options) {
   }
 }
 
-bool IgtlBridge::admit(WatchState& state, bool changed) {
-  const auto now = std::chrono::steady_clock::now();
-  const auto period = std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(1.0 / rate_));
-  if (!changed && now < state.next_due) return false;
-  // next_due stays within one period of now: a change restarts the period; otherwise a credit of one period
-  // at most (60 Hz input under a 50 Hz limit gives 50 Hz, not 30).
-  state.next_due = changed || now - state.next_due > period ? now + period : state.next_due + period;
-  return true;
-}
-
 void IgtlBridge::onErrorBound(const ErrorBound::ConstPtr& msg) {
   const auto it = watches_.find(msg->name);
   if (it == watches_.end()) {
@@ -188,12 +179,11 @@ void IgtlBridge::onErrorBound(const ErrorBound::ConstPtr& msg) {
   }
   WatchState& s = it->second;
   const bool valid = msg->valid && allFinite(msg->transform);
-  // Not the message text: it carries the age of the stale edge, new in every message.
-  const bool changed = !s.sent_any || valid != s.last_valid || msg->status != s.last_status;
-  if (!admit(s, changed)) return;
-  s.sent_any = true;
-  s.last_valid = valid;
-  s.last_status = msg->status;
+  const auto period =
+      std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(1.0 / rate_));
+  if (!s.gate.admit(valid, msg->status, ros_conv::toStamp(msg->header.stamp), std::chrono::steady_clock::now(), period)) {
+    return;
+  }
   const IgtlStamp stamp = toIgtlStamp(msg->header.stamp.isZero() ? ros::Time::now() : msg->header.stamp);
   if (valid) server_->sendTransform(s.device, toRigid(msg->transform), stamp);
   server_->sendString(s.error_device, igtlErrorText(*msg), stamp);

@@ -143,8 +143,8 @@ SimRobot::SimRobot(const KinematicChainConfig& chain, const StaticEdge* image_ed
   for (std::size_t i = 0; i < kc.joints().size(); ++i) {
     errors_.origin[i] = kc.joints()[i].error.sigma_origin.cwiseProduct(standardNormal6(rng));
   }
-  errors_.base = covarianceSqrt(config_.attachment.covariance) * standardNormal6(rng);
-  if (has_image_) errors_.image = covarianceSqrt(image_edge_.covariance) * standardNormal6(rng);
+  errors_.base = covarianceSqrt(config_.attachment.covariance()) * standardNormal6(rng);
+  if (has_image_) errors_.image = covarianceSqrt(image_edge_.covariance()) * standardNormal6(rng);
 }
 
 RigidPose SimRobot::linkPose(const Eigen::VectorXd& q, const std::string& link, bool true_robot) const {
@@ -153,7 +153,7 @@ RigidPose SimRobot::linkPose(const Eigen::VectorXd& q, const std::string& link, 
     throw InvalidInputError("sim robot: " + std::to_string(q.size()) + " joint values for " + std::to_string(kc.dof()) +
                             " joints of chain '" + config_.name + "'");
   }
-  RigidPose T{config_.attachment.rotation, config_.attachment.translation};
+  RigidPose T = config_.attachment.transform().pose();
   if (true_robot) T = perturbed(T, errors_.base);
   if (link == kc.rootLink()) return T;
   for (std::size_t i = 0; i < kc.joints().size(); ++i) {
@@ -176,7 +176,7 @@ RigidPose SimRobot::linkPose(const Eigen::VectorXd& q, const std::string& link, 
 
 RigidPose SimRobot::imagePose(const Eigen::VectorXd& q, bool true_robot) const {
   if (!has_image_) throw InvalidInputError("sim robot: chain '" + config_.name + "' holds no image frame");
-  RigidPose T_link_image{image_edge_.rotation, image_edge_.translation};
+  RigidPose T_link_image = image_edge_.transform().pose();
   if (true_robot) T_link_image = perturbed(T_link_image, errors_.image);
   return linkPose(q, image_edge_.parent, true_robot) * T_link_image;
 }

@@ -281,10 +281,10 @@ TEST_F(IgtlBridgeTest, TwoClientsLatchedStaticEdgesDisconnectAndReconnect) {
     ASSERT_TRUE(ct) << "no latched CtToPatientRef";
     const surgnav::StaticEdge* e = scene.findStaticEdge("ct");
     geometry_msgs::Transform T;
-    T.translation.x = e->translation.x();
-    T.translation.y = e->translation.y();
-    T.translation.z = e->translation.z();
-    T.rotation = surgnav::ros_conv::toQuaternionMsg(surgnav::Quat(e->rotation));
+    T.translation.x = e->translation().x();
+    T.translation.y = e->translation().y();
+    T.translation.z = e->translation().z();
+    T.rotation = surgnav::ros_conv::toQuaternionMsg(surgnav::Quat(e->rotation()));
     expectMatrixEquals(ct->matrix, T, "CtToPatientRef");
     ASSERT_TRUE(next(*c, "TRANSFORM", "TipInCt"));
   }

@@ -152,7 +152,7 @@ TEST_F(NodeLive, CollectPointStillPointerEqualsCore) {
   EXPECT_NEAR(res.motion_rms, 0.0, 1e-9);
   EXPECT_GE(res.samples, 20u);  // 0.5 s at 50 Hz
   // The truth, independently: T_pr^-1 T_ptr tip.
-  const Vec3 tip = scene_.findStaticEdge("pointer_tip")->translation;
+  const Vec3 tip = scene_.findStaticEdge("pointer_tip")->translation();
   expectVecNear(res.point.point.x, res.point.point.y, res.point.point.z,
                 R_pr_.transpose() * (R_ptr * tip + t_ptr - t_pr_), 1e-9, "collected point vs truth");
 }

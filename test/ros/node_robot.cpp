@@ -207,8 +207,8 @@ TEST_F(NodeRobot, LookupsThroughTheArmEqualTheCoreChain) {
     SCOPED_TRACE("reading at " + std::to_string(r.stamp.toSec()));
     const auto res = lookupWhenThere("tracker", "probe_tip", r.stamp, offset);
     expectLookupEquals(res, expectedTip(r.q), offset, 0.95);
-    // The core keeps time as double seconds: the answer's stamp is the reading's within a fraction of a microsecond.
-    EXPECT_NEAR((res.transform.header.stamp - r.stamp).toSec(), 0.0, 1e-6);
+    // Stamps are exact: the answer carries the reading's own stamp.
+    EXPECT_EQ(res.transform.header.stamp, r.stamp);
     ASSERT_EQ(res.path.size(), 11u);  // tracker, base_link .. probe_tip
     EXPECT_EQ(res.path[1], "base_link");
     const auto img = lookupWhenThere("tracker", "us_image", r.stamp, watch_.point);
@@ -218,7 +218,8 @@ TEST_F(NodeRobot, LookupsThroughTheArmEqualTheCoreChain) {
   const Reading& a = readings[1];
   const Reading& b = readings[2];
   const ros::Time mid = a.stamp + ros::Duration((b.stamp - a.stamp).toSec() * 0.3);
-  const double w = (mid.toSec() - a.stamp.toSec()) / (b.stamp.toSec() - a.stamp.toSec());
+  // In integer nanoseconds, as the node interpolates (double seconds at 1.7e9 s would be off by ~1e-6 in w).
+  const double w = static_cast<double>((mid - a.stamp).toNSec()) / static_cast<double>((b.stamp - a.stamp).toNSec());
   std::vector<double> q(6);
   for (int i = 0; i < 6; ++i) q[i] = a.q[i] + w * (b.q[i] - a.q[i]);
   expectLookupEquals(lookupWhenThere("tracker", "probe_tip", mid), expectedTip(q), Vec3::Zero(), 0.95);
@@ -275,9 +276,9 @@ TEST_F(NodeRobot, TfCarriesTheLinksAsRobotStatePublisherWould) {
   composed = buffer.lookupTransform("tracker", "probe_tip", r.stamp);
   const surgnav::UncertainTransform expected = expectedTip(r.q);
   expectTransformNear(composed.transform, expected.rotation(), expected.translation(), 1e-9, "tf2 tracker->probe_tip");
-  const Eigen::Isometry3d F = chain_->forwardKinematics(kJoints, r.q);
+  const surgnav::RigidPose F = chain_->forwardKinematics(kJoints, r.q);
   geometry_msgs::TransformStamped fk = buffer.lookupTransform("base_link", "probe_tip", r.stamp);
-  expectTransformNear(fk.transform, F.linear(), F.translation(), 1e-9, "tf2 base_link->probe_tip");
+  expectTransformNear(fk.transform, F.R, F.t, 1e-9, "tf2 base_link->probe_tip");
 }
 
 TEST_F(NodeRobot, AMissingOrNanJointMakesTheChainMissingUntilACompleteReading) {

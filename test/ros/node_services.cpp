@@ -124,9 +124,9 @@ TEST_F(NodeServices, RegisterPointsKnownAnswerAndStore) {
   EXPECT_EQ(e->provenance.method, "paired_point");
   EXPECT_EQ(e->provenance.samples, 6);
   EXPECT_NEAR(e->provenance.residual, expected.fre_rms, 1e-12);
-  EXPECT_NEAR((e->translation - expected.T_fixed_moving.translation()).norm(), 0.0, 1e-9);
-  EXPECT_NEAR((e->rotation - expected.T_fixed_moving.rotation()).cwiseAbs().maxCoeff(), 0.0, 1e-9);
-  EXPECT_NEAR((e->covariance - expected.T_fixed_moving.messageCovariance()).cwiseAbs().maxCoeff(), 0.0, 1e-15);
+  EXPECT_NEAR((e->translation() - expected.T_fixed_moving.translation()).norm(), 0.0, 1e-9);
+  EXPECT_NEAR((e->rotation() - expected.T_fixed_moving.rotation()).cwiseAbs().maxCoeff(), 0.0, 1e-9);
+  EXPECT_NEAR((e->covariance() - expected.T_fixed_moving.messageCovariance()).cwiseAbs().maxCoeff(), 0.0, 1e-15);
 }
 
 TEST_F(NodeServices, CalibratePivotGivenPosesKnownAnswerAndStore) {
@@ -174,7 +174,7 @@ TEST_F(NodeServices, CalibratePivotGivenPosesKnownAnswerAndStore) {
   EXPECT_EQ(e->parent, "pointer");
   EXPECT_EQ(e->provenance.method, "pivot");
   EXPECT_EQ(e->provenance.samples, r.poses_used);
-  EXPECT_NEAR((e->translation - r.tip_offset).norm(), 0.0, 1e-12);
+  EXPECT_NEAR((e->translation() - r.tip_offset).norm(), 0.0, 1e-12);
 }
 
 TEST_F(NodeServices, ListFramesContents) {

@@ -41,7 +41,7 @@ inline std::unique_ptr<surgnav::FrameGraph> referenceGraph(const surgnav::SceneC
 inline surgnav::UncertainTransform sceneEdge(const surgnav::SceneConfig& scene, const std::string& child) {
   const surgnav::StaticEdge* e = scene.findStaticEdge(child);
   if (!e) throw std::runtime_error("no static edge to '" + child + "' in the test scene");
-  return surgnav::UncertainTransform::fromMessage(e->rotation, e->translation, e->covariance, e->bounds,
+  return surgnav::UncertainTransform::fromMessage(e->rotation(), e->translation(), e->covariance(), e->bounds,
                                                   scene.bound_sigmas);
 }
 

@@ -261,11 +261,16 @@ TEST(Conversions, UncertainTransformRefusesBadCovariance) {
 }
 
 TEST(Conversions, TimeRoundTrip) {
+  // Exact both ways: integer nanoseconds (a double of seconds at 1.7e9 s would keep only ~0.24 us).
   const ros::Time t(1700000000, 123456789);
-  EXPECT_NEAR(toSeconds(t), 1700000000.123456789, 1e-6);
-  const ros::Time back = toRosTime(toSeconds(t));
+  EXPECT_EQ(toStamp(t).ns(), 1700000000123456789LL);
+  const ros::Time back = toRosTime(toStamp(t));
   EXPECT_EQ(back.sec, t.sec);
-  EXPECT_NEAR(static_cast<double>(back.nsec), 123456789.0, 500.0);  // double resolution at 1.7e9 s: ~0.24 us
+  EXPECT_EQ(back.nsec, t.nsec);
+  for (std::uint32_t nsec : {0u, 1u, 999999999u}) {
+    const ros::Time u(4294967295u, nsec);  // the last second ros::Time holds
+    EXPECT_EQ(toRosTime(toStamp(u)), u);
+  }
   EXPECT_EQ(toRosTime(0.0), ros::Time(0, 0));
   EXPECT_EQ(toRosTime(2.5), ros::Time(2, 500000000));
   EXPECT_EQ(toRosTime(1.9999999999), ros::Time(2, 0));  // rounds to the next second, not nsec = 1e9
@@ -289,12 +294,12 @@ TEST(Conversions, StatusMappingCoversEveryValue) {
 // tracker -(tracked)-> pointer -(static)-> pointer_tip; tracker -(static)-> patient_ref.
 void buildScene(FrameGraph& g) {
   TrackedEdgeConfig cfg;
-  cfg.max_age = 0.5;
+  cfg.rules.max_age = 0.5;
   g.setTracked("tracker", "pointer", cfg);
   Mat6 C_tip = Mat6::Zero();
   C_tip.topLeftCorner<3, 3>() = 1e-8 * Mat3::Identity();
-  g.addStatic("pointer", "pointer_tip", Mat3::Identity(), Vec3(0.0, 0.0, 0.15), C_tip);
-  g.addStatic("tracker", "patient_ref", rodrigues(Vec3::UnitX(), 0.3), Vec3(0.2, 0.1, 1.0), sampleCovariance() * 1e-2);
+  g.addStatic(StaticEdge::measured("pointer", "pointer_tip", Mat3::Identity(), Vec3(0.0, 0.0, 0.15), C_tip));
+  g.addStatic(StaticEdge::measured("tracker", "patient_ref", rodrigues(Vec3::UnitX(), 0.3), Vec3(0.2, 0.1, 1.0), sampleCovariance() * 1e-2));
   g.addTrackedSample("pointer", 100.5, sampleRotation(), Vec3(0.05, -0.1, 0.9), sampleCovariance() * 1e-3);
   g.setCurrentTime(100.6);
 }
@@ -314,7 +319,7 @@ TEST(Conversions, LookupResponseMatchesCore) {
   EXPECT_TRUE(res.message.empty());
   EXPECT_EQ(res.transform.header.frame_id, "patient_ref");
   EXPECT_EQ(res.transform.child_frame_id, "pointer_tip");
-  EXPECT_NEAR(toSeconds(res.transform.header.stamp), 100.5, 1e-6);
+  EXPECT_EQ(toStamp(res.transform.header.stamp), Stamp(100.5));
   const RigidPose p = toRigid(res.transform.transform, "response");
   EXPECT_LT((p.R - r.T_target_source.rotation()).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT((p.t - r.T_target_source.translation()).cwiseAbs().maxCoeff(), 1e-15);

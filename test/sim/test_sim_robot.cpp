@@ -81,9 +81,12 @@ struct AnisotropicRobot {
     Vec6 sb, si;
     sb << 0.3e-3, 0.6e-3, 0.9e-3, 0.5e-3, 1.0e-3, 2.0e-3;
     si << 0.3e-3, 0.5e-3, 0.8e-3, 4e-3, 10e-3, 20e-3;
-    chain.attachment.covariance = sb.cwiseAbs2().asDiagonal();
-    chain.attachment.covariance(0, 4) = chain.attachment.covariance(4, 0) = 0.5 * sb(0) * sb(4);  // correlated
-    image.covariance = si.cwiseAbs2().asDiagonal();
+    Mat6 C_base = sb.cwiseAbs2().asDiagonal();
+    C_base(0, 4) = C_base(4, 0) = 0.5 * sb(0) * sb(4);  // correlated
+    chain.attachment = StaticEdge::measured(chain.attachment.parent, chain.attachment.child,
+                                            chain.attachment.rotation(), chain.attachment.translation(), C_base);
+    image = StaticEdge::measured(image.parent, image.child, image.rotation(), image.translation(),
+                                 Mat6(si.cwiseAbs2().asDiagonal()));
   }
   KinematicChainConfig chain;
   StaticEdge image;
@@ -237,8 +240,8 @@ TEST(SimRobot, FixedErrorsAreDrawnOnceFromTheScenesSigmas) {
     S_image += r.errors().image * r.errors().image.transpose();
     ss_elbow += r.errors().origin[elbow](2) * r.errors().origin[elbow](2);
   }
-  EXPECT_LT(whitenedError<Mat6>(S_base / n, rs.chain->attachment.covariance), 0.05);
-  EXPECT_LT(whitenedError<Mat6>(S_image / n, rs.image->covariance), 0.05);
+  EXPECT_LT(whitenedError<Mat6>(S_base / n, rs.chain->attachment.covariance()), 0.05);
+  EXPECT_LT(whitenedError<Mat6>(S_image / n, rs.image->covariance()), 0.05);
   EXPECT_NEAR(std::sqrt(ss_elbow / n) / kc.joints()[elbow].error.sigma_origin(2), 1.0, 0.03);
 }
 
@@ -267,17 +270,16 @@ TEST(SimRobot, TheTrueRobotIsTheUrdfWithTheDrawnErrors) {
   ASSERT_EQ(perturbed_joints, 3u);  // elbow_joint, wrist_1_joint (the scene's) and wrist_2_joint
   const KinematicChain edited = KinematicChain::fromUrdfString(urdf, "base_link", "probe_tip");
   const Vec6& eb = robot.errors().base;
-  const RigidPose T_tracker_base{expSO3(eb.tail<3>()) * an.chain.attachment.rotation,
-                                 an.chain.attachment.translation + eb.head<3>()};
+  const RigidPose T_tracker_base{expSO3(eb.tail<3>()) * an.chain.attachment.rotation(),
+                                 an.chain.attachment.translation() + eb.head<3>()};
   const RigidPose base = robot.linkPose(robot.trajectory().position(0.0), "base_link");
   EXPECT_LT((base.t - T_tracker_base.t).norm(), 1e-15);
   EXPECT_LT((base.R - T_tracker_base.R).norm(), 1e-15);
   const Vec6& ei = robot.errors().image;
-  const RigidPose cal{expSO3(ei.tail<3>()) * an.image.rotation, an.image.translation + ei.head<3>()};
+  const RigidPose cal{expSO3(ei.tail<3>()) * an.image.rotation(), an.image.translation() + ei.head<3>()};
   for (double t : {0.0, 3.3, 17.0, 41.5}) {
     const Eigen::VectorXd q = robot.trajectory().position(t);
-    const Eigen::Isometry3d F = edited.forwardKinematics(q);
-    const RigidPose expected = T_tracker_base * RigidPose{F.linear(), F.translation()};
+    const RigidPose expected = T_tracker_base * edited.forwardKinematics(q);
     const RigidPose got = robot.linkPose(q, "probe_tip");
     EXPECT_LT((got.t - expected.t).norm(), 1e-12) << "t " << t;
     EXPECT_LT((got.R - expected.R).norm(), 1e-12) << "t " << t;
@@ -303,8 +305,9 @@ void expectImagePointErrorMatchesTheModel(const KinematicChainConfig& chain, con
                                           const char* label) {
   const KinematicChain& kc = *chain.chain;
   const StaticEdge& base = chain.attachment;
-  const UncertainTransform T_base = UncertainTransform::fromMessage(base.rotation, base.translation, base.covariance);
-  const UncertainTransform T_image = UncertainTransform::fromMessage(image.rotation, image.translation, image.covariance);
+  const UncertainTransform T_base = UncertainTransform::fromMessage(base.rotation(), base.translation(), base.covariance());
+  const UncertainTransform T_image =
+      UncertainTransform::fromMessage(image.rotation(), image.translation(), image.covariance());
   const Eigen::VectorXd q_true = SimArmTrajectory().position(12.0);
   UncertainTransform T = T_base;
   for (std::size_t i = 0; i < kc.joints().size(); ++i) {

@@ -27,6 +27,7 @@
 
 #include "surgnav/ErrorBound.h"
 #include "surgnav/core/scene_config.h"
+#include "surgnav/core/watch_rules.h"
 #include "surgnav/igtl/igtl_server.h"
 
 namespace surgnav {
@@ -56,9 +57,7 @@ class IgtlBridge {
  private:
   struct WatchState {
     std::string device, error_device;
-    bool sent_any = false, last_valid = false;
-    std::string last_status;
-    std::chrono::steady_clock::time_point next_due{};
+    RateLimitedGate gate;  // the publishing rule the session's watches share (watch_rules.h)
   };
 
   void onErrorBound(const ErrorBound::ConstPtr& msg);
@@ -66,8 +65,6 @@ class IgtlBridge {
   void onPoints(const IgtlPointList& list);
   /// Starts the server, retrying for ~bind_timeout s while the port is taken.
   void startServer(const IgtlServer::Options& options);
-  /// The per-watch rate limit: true when a message may go out now (a change always may).
-  bool admit(WatchState& state, bool changed);
 
   ros::NodeHandle nh_, pnh_;
   SceneConfig scene_;

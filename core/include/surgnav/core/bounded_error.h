@@ -32,8 +32,7 @@ struct WorstCase3 {
 };
 
 struct BoundedErrorResult {
-  Mat3 R = Mat3::Identity();  ///< fitted R_tracker_body
-  Vec3 t = Vec3::Zero();      ///< fitted t_tracker_body (m)
+  RigidPose T_tracker_body;   ///< the fitted pose (m)
   /// S: d eta / d z, 6 x 3N (eps only) or 6 x 6N (with beta), z = [dv (tracker frame); db (body frame)].
   Eigen::MatrixXd sensitivity;
   WorstCase3 rotation;        ///< dtheta = R alpha, tracker (parent) frame, rad

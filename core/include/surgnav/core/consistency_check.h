@@ -37,7 +37,7 @@ struct CheckState {
   std::string status = "NOT_CAPTURED";  ///< OK, INCONSISTENT, NOT_CAPTURED, or the live lookup's status
   std::string message;
   TransformDiscrepancy discrepancy;
-  Stamp stamp = 0.0;
+  Stamp stamp;
   std::vector<FrameId> path;       ///< the live relation's chain (for "is this update on it")
 };
 

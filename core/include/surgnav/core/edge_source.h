@@ -64,7 +64,7 @@ class StaticEdgeSource : public EdgeSource {
                         double& rotation_across) const override {
     fail = BufferFailure();
     rotation_across = 0.0;
-    T = &edge_.T;
+    T = &edge_.transform();
     return BufferStatus::Ok;
   }
   bool timeDependent() const override { return false; }

@@ -10,7 +10,8 @@
 //   parent frame, ROS order); UncertainTransform holds the internal form. Edges are independent.
 // - lookup(target, source, time, point) returns T_target_source, the direction of tf2's lookupTransform.
 //
-// Time: a plain `Stamp` (double seconds on the tracker's clock; the ROS layer passes ros::Time::toSec()).
+// Time: a `Stamp` (time.h: integer nanoseconds of the graph's clock, i.e. a device's stamp plus its clock offset;
+// the ROS layer passes the message's own nanoseconds, so results carry exactly the stamps of the samples used).
 // Time 0 in a query means "latest common time" (as tf2): the oldest of the newest samples of the tracked and
 // joint edges on the chain; a chain without them is time-independent and reports stamp 0.
 //
@@ -25,7 +26,8 @@
 // - with an external clock that is running (now() > 0), a sample stamped more than future_tolerance ahead of it
 //   is refused (InsertResult::RejectedFuture), so a wrongly stamped body cannot make the others look old.
 //
-// Evaluation of an edge at the query time (tracked_buffer.h has the rules and their order): NO_DATA, MISSING,
+// Edges: every edge is an EdgeSource (edge_source.h: static, placeholder, tracked, joint), evaluated through that one
+// interface. Evaluation of an edge at the query time (tracked_buffer.h has the rules and their order): NO_DATA, MISSING,
 // STALE, EXTRAPOLATION, GAP for tracked and joint edges; UNCALIBRATED for a placeholder; otherwise its
 // transform. A chain whose figures come out non-finite (a covariance near overflow) is NON_FINITE, never valid.
 //
@@ -61,8 +63,10 @@
 #include <unordered_map>
 #include <vector>
 
+#include "surgnav/core/edge_source.h"
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/core/static_edge.h"
+#include "surgnav/core/time.h"
 #include "surgnav/core/tracked_buffer.h"
 #include "surgnav/core/types.h"
 #include "surgnav/core/uncertain_transform.h"
@@ -86,8 +90,6 @@ struct FrameGraphConfig {
   /// unchanged graph (no sample, clock advance or structural change since) returns the memoized result.
   bool memoize_lookups = true;
 };
-
-enum class EdgeKind { None, Static, Placeholder, Tracked, Joint };
 
 enum class LookupStatus {
   Ok,
@@ -120,7 +122,7 @@ struct LookupResult {
   std::vector<std::string> path_names; ///< their names, same order
   /// Ok: the time every tracked edge was evaluated at (0: static chain). Failure: the time the chain was judged
   /// at (the requested time, or now() for a latest query), so consumers can order results.
-  Stamp stamp = 0.0;
+  Stamp stamp;
   /// Largest rotation interpolated across on the chain (rad) and the edge (child) where; a warning (the result
   /// stays valid) when it exceeds that edge's max_rotation_warning: `warning` says so.
   double max_interpolated_rotation = 0.0;
@@ -131,9 +133,9 @@ struct LookupResult {
   FrameId offending_parent = kNoFrame;
   double age = 0.0;                     ///< STALE: age of the newest sample (s)
   double max_age = 0.0;                 ///< STALE
-  Stamp requested_time = 0.0;           ///< the time asked for (0 = latest)
-  Stamp available_begin = 0.0;          ///< EXTRAPOLATION / GAP: the buffered range (GAP: the bracketing pair)
-  Stamp available_end = 0.0;
+  Stamp requested_time;                 ///< the time asked for (0 = latest)
+  Stamp available_begin;                ///< EXTRAPOLATION / GAP: the buffered range (GAP: the bracketing pair)
+  Stamp available_end;
   std::string message;                  ///< empty on success; formatted only on failure
 };
 
@@ -142,7 +144,7 @@ struct FrameInfo {
   std::string name;
   std::string parent;         ///< empty for a root
   EdgeKind kind = EdgeKind::None;
-  Stamp newest_stamp = 0.0;   ///< tracked / joint: newest sample (0 when none)
+  Stamp newest_stamp;         ///< tracked / joint: newest sample (0 when none)
   double age = 0.0;           ///< tracked / joint: now() - newest_stamp
   /// The edge's own state: OK, NO_DATA, MISSING, STALE (tracked, joint), UNCALIBRATED (placeholder).
   LookupStatus status = LookupStatus::Ok;
@@ -160,26 +162,6 @@ struct TrackedEdgeInfo {
   std::uint64_t repeated_stamps = 0;
   std::uint64_t dropped_out_of_order = 0;
   std::uint64_t rejected_future = 0;
-};
-
-/// The buffer of joint readings of one kinematic chain, as the graph evaluates it (kinematic_edges.h implements
-/// it). Implementations keep the TimeBuffer rules of tracked_buffer.h.
-class JointEdgeSource {
- public:
-  virtual ~JointEdgeSource() = default;
-  /// T_parent_child of joint `index` at `time`, with its covariance and error sources.
-  virtual BufferStatus evaluateJoint(std::size_t index, Stamp time, bool latest, Stamp now, UncertainTransform& T,
-                                     BufferFailure& fail) const = 0;
-  /// The newest stamp of the buffer (false when empty).
-  virtual bool newestStamp(Stamp& out) const = 0;
-  /// The joint's own state now (its newest reading judged as a latest query).
-  virtual BufferStatus jointState(std::size_t index, Stamp now, BufferFailure& fail) const = 0;
-  /// False for a fixed joint (constant: it takes no part in the latest common time).
-  virtual bool timeDependent(std::size_t index) const = 0;
-  /// Drops every reading (a backwards time jump).
-  virtual void clear() = 0;
-  /// The chain's name, for messages.
-  virtual const std::string& chainName() const = 0;
 };
 
 class FrameGraph {
@@ -200,36 +182,22 @@ class FrameGraph {
   std::string frameName(FrameId id) const;
   bool hasFrame(const std::string& name) const;
 
-  /// Adds the static (or, with edge.placeholder, placeholder) edge parent -> child; frames are created when new.
-  /// The edge is validated (rotation, translation, covariance, bounds: InvalidInputError names the edge).
-  /// TreeStructureError naming both frames when child already has a parent or when parent is child or a
-  /// descendant of child (a loop).
+  /// Adds the static (or, with edge.placeholder, placeholder) edge parent -> child (edge.T as it is); frames are
+  /// created when new. TreeStructureError naming both frames when child already has a parent or when parent is child
+  /// or a descendant of child (a loop; tree_rules.h).
   void addStatic(const StaticEdge& edge);
   /// Replaces the static or placeholder edge of child (a re-registration), possibly under a new parent
   /// (loop-checked; the write path of calibration_store.h allows only the same parent). TreeStructureError when
   /// child has no edge or a tracked or joint one (the tracker / the robot owns it).
   void replaceStatic(const StaticEdge& edge);
-  /// As addStatic / replaceStatic with an already built transform (its covariance and error sources are used
-  /// as they are; the description's covariance is T.messageCovariance()).
-  void addStatic(const std::string& parent, const std::string& child, const UncertainTransform& T_parent_child,
-                 const Provenance& provenance = {});
-  void replaceStatic(const std::string& parent, const std::string& child, const UncertainTransform& T_parent_child,
-                     const Provenance& provenance = {});
-  /// Shorthands building the StaticEdge (covariance in the message convention).
-  void addStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                 const Mat6& covariance = Mat6::Zero(), const std::optional<Vec6>& bounds = std::nullopt,
-                 const Provenance& provenance = {});
-  void replaceStatic(const std::string& parent, const std::string& child, const Mat3& R, const Vec3& t,
-                     const Mat6& covariance = Mat6::Zero(), const std::optional<Vec6>& bounds = std::nullopt,
-                     const Provenance& provenance = {});
 
   /// Declares the tracked edge tracker -> body (frames created when new), or reconfigures it (the buffer is
   /// kept). TreeStructureError when body has another parent or a static edge, or on a loop.
   void setTracked(const std::string& tracker, const std::string& body, const TrackedEdgeConfig& config = {});
 
-  /// A joint edge parent -> child: joint `index` of a kinematic chain whose buffer of joint readings is `source`
+  /// A joint edge parent -> child: joint `index` of a kinematic chain whose buffer of joint readings is `readings`
   /// (shared by the chain's joints). TreeStructureError as for setTracked.
-  void setJoint(const std::string& parent, const std::string& child, std::shared_ptr<JointEdgeSource> source,
+  void setJoint(const std::string& parent, const std::string& child, std::shared_ptr<JointReadings> readings,
                 std::size_t index);
 
   /// Removes the edge parent -> child (child becomes a root). TreeStructureError naming both when there is no
@@ -251,6 +219,11 @@ class FrameGraph {
   InsertResult addTrackedSample(const std::string& body, Stamp stamp, const Quat& q_tracker_body,
                                 const Vec3& t_tracker_body, const std::optional<Mat6>& covariance = std::nullopt,
                                 bool covariance_validated = false);
+  /// A sample whose pose the caller has already checked (finite, sample.q unit and sample.pose.R its matrix: the
+  /// tracker-input rules of tracked_body.h check a driver's quaternion once, with their own tolerance). The
+  /// covariance as for the overloads above (covariance_given false = the edge's default).
+  InsertResult addCheckedSample(const std::string& body, TrackedSample sample, bool covariance_given,
+                                bool covariance_validated);
   /// The tracker reported the body lost at `stamp`: the edge is MISSING until a newer valid sample. A stamp
   /// older than the newest sample (a receive time behind the driver's stamps) is placed just after it.
   InsertResult markMissing(const std::string& body, Stamp stamp);
@@ -273,13 +246,13 @@ class FrameGraph {
   /// time 0 = latest common time. confidence in (0, 1). Never throws for bad arguments (InvalidArgument).
   void tryLookup(const std::string& target, const std::string& source, Stamp time, const Vec3& point_source,
                  double confidence, LookupResult& out) const noexcept;
-  LookupResult tryLookup(const std::string& target, const std::string& source, Stamp time = 0.0,
+  LookupResult tryLookup(const std::string& target, const std::string& source, Stamp time = Stamp(),
                          const Vec3& point_source = Vec3::Zero(),
                          double confidence = kDefaultConfidence) const noexcept;
   /// Throwing twin: the result on success, else UnknownFrameError, NotConnectedError, StaleDataError,
   /// MissingDataError (MISSING, NO_DATA), ExtrapolationError (EXTRAPOLATION and GAP), UncalibratedError or
   /// InvalidInputError (INVALID_ARGUMENT, NON_FINITE) with the message.
-  LookupResult lookup(const std::string& target, const std::string& source, Stamp time = 0.0,
+  LookupResult lookup(const std::string& target, const std::string& source, Stamp time = Stamp(),
                       const Vec3& point_source = Vec3::Zero(), double confidence = kDefaultConfidence) const;
   /// Throws the typed error matching a failed result (no-op for Ok).
   static void throwIfFailed(const LookupResult& result);
@@ -301,8 +274,9 @@ class FrameGraph {
 
   FrameId findFrameLocked(const std::string& name) const;
   FrameId getOrAddFrameLocked(const std::string& name);
+  /// The tree rules (tree_rules.h) for the edge parent -> child with the current topology.
   void checkTreeEdgeLocked(FrameId parent, FrameId child) const;
-  void setStaticImpl(const StaticEdge& description, const UncertainTransform& T, bool replace);
+  void setStaticImpl(const StaticEdge& edge, bool replace);
   /// check_covariance: the sample carries its own covariance (else the edge's default); validated: it needs no check.
   InsertResult insertSample(const std::string& body, TrackedSample sample, bool check_covariance,
                             bool validated = false);
@@ -314,8 +288,8 @@ class FrameGraph {
                   double confidence, LookupResult& out) const;
   /// T_parent_child of one edge at t_query into T (or `use` pointing at a static edge); false on failure
   /// (`out` filled) or when the data moved (`moved`).
-  bool evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp, UncertainTransform& T,
-                          const UncertainTransform*& use, LookupResult& out, bool& moved) const;
+  bool evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp, UncertainTransform& scratch,
+                          const UncertainTransform*& T, LookupResult& out, bool& moved) const;
   /// Sets the failure (status, message, stamp = the time judged at, the offending edge); returns true.
   bool failLookup(LookupResult& out, LookupStatus status, std::string message, FrameId child = kNoFrame) const;
   std::string edgeNameLocked(FrameId child) const;
@@ -325,7 +299,7 @@ class FrameGraph {
   mutable std::shared_mutex topology_mutex_;
   std::vector<std::unique_ptr<Frame>> frames_;
   std::unordered_map<std::string, FrameId> ids_;
-  std::atomic<Stamp> now_{0.0};
+  std::atomic<Stamp> now_{Stamp()};
   std::atomic<std::uint64_t> time_jumps_{0};
   std::atomic<std::uint64_t> version_{0};
 };

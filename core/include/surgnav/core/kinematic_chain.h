@@ -124,8 +124,8 @@ class KinematicChain {
 
   /// Exact pose T_root_tip for q (movable joints in chain order, rad or m). InvalidInputError when q has the
   /// wrong length (naming both) or a non-finite entry (naming the joint).
-  Eigen::Isometry3d forwardKinematics(const Eigen::VectorXd& q) const;
-  Eigen::Isometry3d forwardKinematics(const std::vector<std::string>& names,
+  RigidPose forwardKinematics(const Eigen::VectorXd& q) const;
+  RigidPose forwardKinematics(const std::vector<std::string>& names,
                                       const std::vector<double>& positions) const;
 
   /// The edge T_parent_child(q) of joints()[index] (q ignored for a fixed joint) with the covariance of its

@@ -69,7 +69,7 @@ struct ChainHealth {
   std::string last_problem;
 };
 
-class KinematicChainEdges : public JointEdgeSource, public std::enable_shared_from_this<KinematicChainEdges> {
+class KinematicChainEdges : public JointReadings, public std::enable_shared_from_this<KinematicChainEdges> {
  public:
   KinematicChainEdges(const KinematicChainConfig& config, const BufferRules& rules);
 
@@ -91,18 +91,19 @@ class KinematicChainEdges : public JointEdgeSource, public std::enable_shared_fr
   /// false when there is none.
   bool newestLinkTransforms(std::vector<std::pair<const ChainJoint*, RigidPose>>& out, Stamp& stamp) const;
 
-  // JointEdgeSource
+  // JointReadings
   BufferStatus evaluateJoint(std::size_t index, Stamp time, bool latest, Stamp now, UncertainTransform& T,
                              BufferFailure& fail) const override;
-  BufferStatus jointState(std::size_t index, Stamp now, BufferFailure& fail) const override;
+  BufferStatus readingState(Stamp now, BufferFailure& fail) const override { return buffer_.state(now, fail); }
   bool newestStamp(Stamp& out) const override { return buffer_.newestStamp(out); }
-  bool timeDependent(std::size_t index) const override;
+  bool movable(std::size_t index) const override;
   void clear() override { buffer_.clear(); }
+  std::size_t readingCount() const override { return buffer_.counters().count; }
   const std::string& chainName() const override { return config_.name; }
 
  private:
   struct Reading {
-    Stamp stamp = 0.0;
+    Stamp stamp;
     bool valid = false;
     std::vector<double> q;  // movable joints in chain order
   };
@@ -113,7 +114,7 @@ class KinematicChainEdges : public JointEdgeSource, public std::enable_shared_fr
   std::atomic<std::uint64_t> received_{0}, accepted_{0}, lost_{0}, rejected_{0};
   mutable std::mutex mutex_;  // guards the fields below
   std::string last_problem_;
-  Stamp first_stamp_ = 0.0, last_stamp_ = 0.0;
+  Stamp first_stamp_, last_stamp_;
 };
 
 }  // namespace surgnav

@@ -22,7 +22,8 @@ TrackedEdgeConfig trackedEdgeConfig(const SceneConfig& scene, const TrackedBodyC
 std::unique_ptr<FrameGraph> buildFrameGraph(const SceneConfig& scene, bool external_clock = true,
                                             std::vector<std::shared_ptr<KinematicChainEdges>>* chains = nullptr);
 
-/// The time rules of a kinematic chain's joint readings (the scene's interpolation rules, the chain's max_age).
-BufferRules jointBufferRules(const SceneConfig& scene, const KinematicChainConfig& chain);
+/// The time rules of a buffered edge (tracked body, kinematic chain): the scene's interpolation rules with the
+/// edge's own max_age.
+BufferRules bufferRules(const SceneConfig& scene, double max_age);
 
 }  // namespace surgnav

@@ -20,31 +20,47 @@ struct Provenance {
   std::string note;       ///< free text (optional)
 };
 
-/// T_parent_child with its covariance in the public message convention (doc/conventions.md section 3:
-/// [dt; dtheta] in the PARENT frame, row-major ROS order; m^2, m rad, rad^2) and optional worst-case bounds per
-/// component of the same vector (m, rad; section 4).
+/// T_parent_child with its error model: the transform with its covariance and worst-case error sources
+/// (uncertain_transform.h), the explicit per-component bounds it was given (m, rad; message convention, section 4;
+/// none = bound_sigmas * sigma), and where it came from. covariance() is the message-convention covariance
+/// ([dt; dtheta] in the PARENT frame, row-major ROS order; m^2, m rad, rad^2) exactly as given, so that the
+/// calibration file round-trips it bit for bit (converting to the internal form and back would not).
 struct StaticEdge {
   std::string parent;
   std::string child;
-  Mat3 rotation = Mat3::Identity();  ///< R_parent_child
-  Vec3 translation = Vec3::Zero();   ///< t_parent_child (m)
-  Mat6 covariance = Mat6::Zero();
-  std::optional<Vec6> bounds;
+  std::optional<Vec6> bounds;    ///< explicit worst-case bounds as given (persisted with the edge)
   /// Stands in until a calibration or registration replaces it (an identity CT registration, say): kept in the
   /// tree for its structure, never used in a chain (lookups through it are UNCALIBRATED).
   bool placeholder = false;
   Provenance provenance;
 
+  StaticEdge() = default;
+  /// The edge with T as given (its covariance and error sources are used as they are).
+  StaticEdge(std::string parent, std::string child, UncertainTransform T, Provenance provenance = {});
+  /// A measured edge from its message-convention covariance and optional bounds, validated (InvalidInputError
+  /// names the edge and the field: rotation, translation, covariance, bounds).
+  static StaticEdge measured(std::string parent, std::string child, const Mat3& R, const Vec3& t,
+                             const Mat6& covariance = Mat6::Zero(),
+                             const std::optional<Vec6>& bounds = std::nullopt,
+                             double bound_sigmas = kDefaultBoundSigmas, Provenance provenance = {});
+
+  /// T_parent_child with its error model, as chains use it.
+  const UncertainTransform& transform() const { return T_; }
+  const Mat3& rotation() const { return T_.rotation(); }
+  const Vec3& translation() const { return T_.translation(); }
+  /// Message convention (CONVENTIONS.md section 3), as given.
+  const Mat6& covariance() const { return covariance_; }
   /// "'parent' -> 'child'" for messages.
   std::string name() const { return "'" + parent + "' -> '" + child + "'"; }
+
+ private:
+  UncertainTransform T_;
+  Mat6 covariance_ = Mat6::Zero();
 };
 
-/// The edge T_parent_child = T with its covariance in the message convention and no bounds.
-StaticEdge makeStaticEdge(const std::string& parent, const std::string& child, const UncertainTransform& T,
-                          const Provenance& provenance);
-
-/// Throws InvalidInputError naming the field unless the rotation is proper, the translation finite, the
-/// covariance symmetric PSD and the bounds (if any) finite and >= 0. Names are the caller's rule.
-void checkStaticEdgeValues(const StaticEdge& e);
+/// The edge as the calibration file holds it and a restart loads it: T rebuilt from its rotation, translation,
+/// message-convention covariance and explicit bounds with `bound_sigmas`, so that a live write and a restart give
+/// the same chains (a registration's transform carries sources of its own that a file does not keep).
+StaticEdge normalized(const StaticEdge& edge, double bound_sigmas);
 
 }  // namespace surgnav

@@ -13,6 +13,7 @@
 #include <deque>
 #include <vector>
 
+#include "surgnav/core/time.h"
 #include "surgnav/core/types.h"
 #include "surgnav/core/uncertain_transform.h"
 
@@ -24,7 +25,7 @@ class StillWindow {
   StillWindow(double duration, double max_motion);
 
   /// A sample at a new stamp (m, m^2). Returns true when the window is complete.
-  bool add(double stamp, const Vec3& x, const Mat3& C);
+  bool add(Stamp stamp, const Vec3& x, const Mat3& C);
   void reset() { window_.clear(); }
 
   bool complete() const;
@@ -32,21 +33,21 @@ class StillWindow {
   /// RMS distance of the samples from their mean (m).
   double motionRms() const;
   double span() const { return window_.empty() ? 0.0 : window_.back().stamp - window_.front().stamp; }
-  double lastStamp() const { return window_.empty() ? 0.0 : window_.back().stamp; }
+  Stamp lastStamp() const { return window_.empty() ? Stamp() : window_.back().stamp; }
 
   struct Average {
     Vec3 mean = Vec3::Zero();        ///< m
     Mat3 covariance = Mat3::Zero();  ///< m^2
     double motion_rms = 0.0;         ///< m
     std::size_t samples = 0;
-    double first_stamp = 0.0, last_stamp = 0.0;
+    Stamp first_stamp, last_stamp;
   };
   /// The average of the current window (at least 2 samples; InvalidInputError otherwise).
   Average average() const;
 
  private:
   struct Sample {
-    double stamp;
+    Stamp stamp;
     Vec3 x;
     Mat3 C;
   };

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <iosfwd>
 #include <limits>
 #include <string>
 
@@ -58,5 +59,6 @@ class Stamp {
 
 /// "1718000000.123456789" (nanoseconds shown exactly), "invalid" for the invalid stamp.
 std::string toString(Stamp t);
+std::ostream& operator<<(std::ostream& out, Stamp t);
 
 }  // namespace surgnav

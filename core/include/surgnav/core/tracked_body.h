@@ -39,8 +39,8 @@ namespace surgnav {
 /// A driver's message, reduced to what the rules need (the driver's units; the ROS layer fills it).
 struct TrackerMessage {
   const std::string* frame_id = nullptr;  ///< header.frame_id (not copied)
-  Stamp stamp = 0.0;                      ///< header stamp (s); exactly 0 = "not visible"
-  Stamp receive_time = 0.0;               ///< the node's clock at receipt (s)
+  Stamp stamp;                            ///< header stamp (graph time); exactly 0 = "not visible"
+  Stamp receive_time;                     ///< the node's clock at receipt
   Vec3 position = Vec3::Zero();           ///< driver units
   Eigen::Vector4d q_xyzw = Eigen::Vector4d(0, 0, 0, 1);
   const double* covariance = nullptr;     ///< 36 row-major values (PoseWithCovarianceStamped), driver units

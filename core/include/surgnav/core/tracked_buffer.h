@@ -31,13 +31,11 @@
 #include <optional>
 #include <vector>
 
+#include "surgnav/core/time.h"
 #include "surgnav/core/types.h"
 #include "surgnav/core/uncertain_transform.h"
 
 namespace surgnav {
-
-/// Seconds on the tracker's clock (double: ~0.24 us resolution at Unix time 1.7e9 s).
-using Stamp = double;
 
 /// Two stamps this close are the same sample (s).
 constexpr double kSameStampTolerance = 1e-9;
@@ -300,13 +298,9 @@ class TimeBuffer {
 // ---------------------------------------------------------------------------------------------------------------
 // Tracked poses: the buffer of one tracked edge T_tracker_body.
 
-/// Per tracked edge settings (seconds, except max_samples; covariances in the message convention).
+/// Per tracked edge settings (seconds; covariances in the message convention).
 struct TrackedEdgeConfig {
-  double max_age = 0.5;                 ///< STALE beyond this age of the newest sample (> 0)
-  double buffer_duration = 10.0;        ///< samples older than newest - buffer_duration are dropped
-  std::size_t max_samples = 16384;      ///< hard cap on the buffer (>= 2)
-  double max_interpolation_gap = 0.5;   ///< GAP when the bracketing samples are further apart
-  double extrapolation_tolerance = 1e-3;///< a query this close outside the buffer uses the end sample
+  BufferRules rules;                    ///< the time rules of the buffer
   /// Interpolating across more rotation than this (rad) is answered with a warning in the result.
   double max_rotation_warning = 0.17453292519943295;
   /// Default covariance of a sample given without one (message convention, m^2 / rad^2).
@@ -314,19 +308,14 @@ struct TrackedEdgeConfig {
   /// Explicit worst-case bounds of a sample's error (message convention, m / rad); none = bound_sigmas * sigma.
   std::optional<Vec6> bounds;
   double bound_sigmas = kDefaultBoundSigmas;
-
-  BufferRules rules() const {
-    return BufferRules{max_age, buffer_duration, max_samples, max_interpolation_gap, extrapolation_tolerance};
-  }
 };
 
 /// One tracker sample of T_tracker_body.
 struct TrackedSample {
-  Stamp stamp = 0.0;
+  Stamp stamp;
   bool valid = false;              ///< false: the tracker reported the body lost
-  Quat q = Quat::Identity();       ///< rotation (unit)
-  Mat3 R = Mat3::Identity();       ///< the same rotation as a matrix
-  Vec3 t = Vec3::Zero();           ///< m
+  RigidPose pose;                  ///< T_tracker_body (m)
+  Quat q = Quat::Identity();       ///< pose.R as a unit quaternion, kept for the slerp
   Mat6 covariance = Mat6::Zero();  ///< message convention
 };
 
@@ -339,7 +328,7 @@ struct TrackedSample {
 /// the smaller neighbour.
 class TrackedPoseBuffer {
  public:
-  explicit TrackedPoseBuffer(const TrackedEdgeConfig& config) : config_(config), buffer_(config.rules()) {}
+  explicit TrackedPoseBuffer(const TrackedEdgeConfig& config) : config_(config), buffer_(config.rules) {}
 
   /// The caller serialises reconfiguration against evaluation (the frame graph's exclusive topology lock).
   void reconfigure(const TrackedEdgeConfig& config);

@@ -23,6 +23,17 @@ struct RigidPose {
   /// T_a_c = T_a_b * T_b_c
   RigidPose operator*(const RigidPose& T_b_c) const { return RigidPose{R * T_b_c.R, R * T_b_c.t + t}; }
   RigidPose inverse() const { return RigidPose{R.transpose(), -(R.transpose() * t)}; }
+  /// The homogeneous 4x4 matrix [R t; 0 1].
+  Eigen::Matrix4d matrix() const {
+    Eigen::Matrix4d M = Eigen::Matrix4d::Identity();
+    M.topLeftCorner<3, 3>() = R;
+    M.topRightCorner<3, 1>() = t;
+    return M;
+  }
+  /// Eigen's isApprox of the two 4x4 matrices.
+  bool isApprox(const RigidPose& other, double precision = 1e-12) const {
+    return matrix().isApprox(other.matrix(), precision);
+  }
 };
 
 }  // namespace surgnav

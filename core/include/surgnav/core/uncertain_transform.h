@@ -184,7 +184,8 @@ class UncertainTransform {
 
   const Mat3& rotation() const { return R_; }
   const Vec3& translation() const { return t_; }
-  Eigen::Isometry3d isometry() const;
+  /// The transform without its error model.
+  RigidPose pose() const { return RigidPose{R_, t_}; }
   /// Covariance of the internal right perturbation eta = [alpha; eps] (rad^2, m^2, child frame).
   const Mat6& covariance() const { return cov_; }
   /// Covariance in the public message convention: [dt; dtheta] in the parent frame.

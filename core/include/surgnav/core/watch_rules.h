@@ -11,6 +11,7 @@
 
 #include <chrono>
 #include <string>
+#include <string_view>
 
 #include "surgnav/core/time.h"
 
@@ -24,10 +25,10 @@ class StreamState {
   Stamp lastStamp() const { return stamp_; }
   const std::string& lastStatus() const { return status_; }
   /// Nothing published yet, or validity or status differ from the last publication.
-  bool changed(bool valid, const std::string& status) const {
+  bool changed(bool valid, std::string_view status) const {
     return !published_ || valid != valid_ || status != status_;
   }
-  void record(bool valid, const std::string& status, Stamp stamp) {
+  void record(bool valid, std::string_view status, Stamp stamp) {
     published_ = true;
     valid_ = valid;
     status_ = status;  // reuses the capacity: no allocation once the longest status was seen
@@ -47,7 +48,7 @@ class StreamState {
 class WatchGate {
  public:
   /// True when the result is to be published (and then recorded as published).
-  bool admit(bool valid, const std::string& status, Stamp stamp, bool requested) {
+  bool admit(bool valid, std::string_view status, Stamp stamp, bool requested) {
     const bool changed = state_.changed(valid, status);
     if (!requested && !changed) return false;
     if (state_.published() && stamp < state_.lastStamp()) return false;
@@ -67,7 +68,7 @@ class WatchGate {
 class RateLimitedGate {
  public:
   using Clock = std::chrono::steady_clock;
-  bool admit(bool valid, const std::string& status, Stamp stamp, Clock::time_point now, Clock::duration period) {
+  bool admit(bool valid, std::string_view status, Stamp stamp, Clock::time_point now, Clock::duration period) {
     const bool changed = state_.changed(valid, status);
     if (!changed && now < next_due_) return false;
     next_due_ = changed || now - next_due_ > period ? now + period : next_due_ + period;

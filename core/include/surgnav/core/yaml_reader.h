@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "surgnav/core/static_edge.h"
 #include "surgnav/core/types.h"
 
 namespace surgnav {
@@ -49,6 +50,11 @@ class YamlReader {
   /// `covariance: [36]` (row-major) or `sigmas: [6]` (diagonal, each >= 0), not both; zero when neither. The
   /// result is a symmetric PSD matrix (checkCovariance).
   Mat6 covariance(const YAML::Node& node, const std::string& entry) const;
+  /// The edge parent -> child of a map with `translation` (m), `quaternion` (x y z w, unit within 1e-3, then
+  /// normalised) or `rpy` (rad, not both), `covariance` or `sigmas`, `bounds` and `placeholder` (the scene's static
+  /// edges and kinematic-chain attachments), validated (a failure names the entry and the field).
+  StaticEdge edge(const YAML::Node& node, const std::string& entry, const std::string& parent,
+                  const std::string& child, double bound_sigmas) const;
   /// The list under `key` (an empty sequence when absent or null); anything else is refused.
   YAML::Node list(const YAML::Node& root, const std::string& key) const;
 

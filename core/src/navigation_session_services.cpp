@@ -1,0 +1,171 @@
+// The navigation session's queries and writes (navigation_session.h): lookup, registration and fusion, pivot
+// calibration, set_transform, listings, save and lock. Every refusal is a typed surgnav::Error naming the field.
+#include <cmath>
+#include <sstream>
+
+#include "surgnav/core/errors.h"
+#include "surgnav/core/format.h"
+#include "surgnav/core/frame_name.h"
+#include "surgnav/core/navigation_session.h"
+#include "session_checks.h"
+
+namespace surgnav {
+
+std::string NavigationSession::write(const std::string& service, const std::string& caller, const StaticEdge& edge,
+                                     bool store) {
+  const WriteResult r = store_->write(WriteRequest{service, caller, edge, store});
+  if (!r.accepted) throw Error(r.message);
+  listener_.log(LogLevel::Info, service + " by " + (caller.empty() ? "?" : caller) + ": " + r.message);
+  return r.message;
+}
+
+LookupResult NavigationSession::lookup(const LookupRequest& q) const {
+  return graph_->tryLookup(q.target, q.source, q.stamp, q.point, q.confidence);
+}
+
+RegisterReply NavigationSession::registerPoints(const RegisterRequest& req, const std::string& caller) {
+  checkFrameName(req.fixed_frame, "field 'fixed_frame'");
+  checkFrameName(req.moving_frame, "field 'moving_frame'");
+  if (req.fixed_frame == req.moving_frame) {
+    throw InvalidInputError("fixed_frame and moving_frame are both '" + req.fixed_frame + "'");
+  }
+  if (!(req.fle_rms >= 0.0) || !std::isfinite(req.fle_rms)) {
+    throw InvalidInputError("fle_rms must be >= 0 m (0 = estimate from FRE), got " + fmt(req.fle_rms));
+  }
+  session_checks::requireSize(req.weights.size(), "weights");
+  RegistrationProblem problem;
+  problem.fixed_points = session_checks::finitePoints(req.fixed_points, "fixed_points");
+  problem.moving_points = session_checks::finitePoints(req.moving_points, "moving_points");
+  problem.weights = req.weights;
+  if (req.fle_rms > 0.0) problem.fle_rms = req.fle_rms;
+  problem.targets = session_checks::finitePoints(req.targets, "targets");
+  RegisterReply reply;
+  reply.result = surgnav::registerPoints(problem);
+  const RegistrationResult& r = reply.result;
+  reply.stored_transform = r.T_fixed_moving;
+  std::ostringstream msg;
+  msg << "registered '" << req.moving_frame << "' to '" << req.fixed_frame << "': FRE " << r.fre_rms * 1e3
+      << " mm RMS over " << problem.fixed_points.size() << " fiducials, FLE " << r.fle_rms_used * 1e3 << " mm ("
+      << toString(r.fle_source) << ")";
+  for (const std::string& w : r.warnings) msg << "; warning: " << w;
+  if (req.fuse && !req.store) throw InvalidInputError("fuse needs store (it fuses with the stored registration)");
+  if (req.store) {
+    Provenance provenance =
+        session_checks::provenanceNow("paired_point", static_cast<int64_t>(problem.fixed_points.size()), r.fre_rms);
+    if (req.fuse) {
+      // The existing registration of this edge, as the graph holds it (a placeholder is nothing to fuse with).
+      const LookupResult previous = graph_->tryLookup(req.fixed_frame, req.moving_frame);
+      if (!graph_->hasFrame(req.moving_frame) || graph_->edgeKind(req.moving_frame) != EdgeKind::Static ||
+          graph_->parentOf(req.moving_frame) != req.fixed_frame || !previous.ok()) {
+        throw InvalidInputError("fuse: there is no registration '" + req.fixed_frame + "' -> '" + req.moving_frame +
+                                "' to fuse with (store without fuse creates it)");
+      }
+      const TransformDiscrepancy d = transformDiscrepancy(r.T_fixed_moving, previous.T_target_source, kDefaultConfidence);
+      reply.d2 = d.d2;
+      reply.d2_threshold = d.threshold;
+      if (!d.consistent) {
+        std::ostringstream e;
+        e << "fuse refused: the new registration differs from the stored one by d2 = " << d.d2 << " > " << d.threshold
+          << " (" << d.translation_error * 1e3 << " mm, " << d.rotation_error * 180.0 / M_PI
+          << " deg): they are not two estimates of one transform (a moved reference, a wrong fiducial?)";
+        throw InvalidInputError(e.str());
+      }
+      reply.stored_transform = fuseEstimates(r.T_fixed_moving, previous.T_target_source);
+      provenance.note = "fused with the previous registration (d2 " + std::to_string(d.d2) + ")";
+      reply.fused = true;
+      msg << "; fused with the stored registration (d2 " << d.d2 << " <= " << d.threshold << ")";
+    }
+    msg << "; "
+        << write("register_points", caller,
+                 StaticEdge(req.fixed_frame, req.moving_frame, reply.stored_transform, provenance), true);
+    reply.stored = true;
+  }
+  reply.message = msg.str();
+  return reply;
+}
+
+PivotReply NavigationSession::calibratePivot(const PivotRequest& req, const std::string& caller) {
+  checkFrameName(req.tool_frame, "field 'tool_frame'");
+  session_checks::requireSize(req.poses.size(), "poses");
+  PivotReply reply;
+  std::vector<RigidPose> poses;
+  switch (req.action) {
+    case static_cast<int>(PivotAction::SolveGiven):
+      poses = req.poses.empty() ? pivot_.snapshot(req.tool_frame) : req.poses;  // none given: the live collection
+      break;
+    case static_cast<int>(PivotAction::Start):
+      if (!graph_->hasFrame(req.tool_frame) || graph_->edgeKind(req.tool_frame) != EdgeKind::Tracked) {
+        throw InvalidInputError("tool_frame '" + req.tool_frame + "' is not a tracked body");
+      }
+      pivot_.start(req.tool_frame);
+      reply.message = "collecting poses of '" + req.tool_frame + "': pivot the tool, then call STOP_AND_SOLVE";
+      return reply;
+    case static_cast<int>(PivotAction::StopAndSolve):
+      poses = pivot_.stop(req.tool_frame);
+      break;
+    case static_cast<int>(PivotAction::Cancel):
+      reply.message = "pivot collection cancelled (" + std::to_string(pivot_.stop(req.tool_frame).size()) +
+                      " poses discarded)";
+      return reply;
+    default:
+      throw InvalidInputError("unknown action " + std::to_string(req.action) +
+                              " (0 SOLVE_GIVEN, 1 START, 2 STOP_AND_SOLVE, 3 CANCEL)");
+  }
+  if (req.store) {
+    checkFrameName(req.tip_frame, "field 'tip_frame'");
+    // The tip edge hangs off a tracked tool (its poses are the tracker's).
+    if (!graph_->hasFrame(req.tool_frame) || graph_->edgeKind(req.tool_frame) != EdgeKind::Tracked) {
+      throw InvalidInputError("tool_frame '" + req.tool_frame + "' is not a tracked body: store refused");
+    }
+  }
+  PivotCalibrationOptions options;
+  options.reject_outliers = req.reject_outliers;
+  reply.result = pivotCalibration(poses, options);
+  const PivotCalibrationResult& r = *reply.result;
+  std::ostringstream msg;
+  msg << "pivot calibration of '" << req.tool_frame << "': tip offset " << r.tip_offset.norm() * 1e3
+      << " mm, residual " << r.residual_rms * 1e3 << " mm RMS, " << r.poses_used << " poses used, "
+      << r.poses_rejected << " rejected, spread " << r.angular_spread * 180.0 / M_PI << " deg";
+  for (const std::string& w : r.warnings) msg << "; warning: " << w;
+  if (req.store) {
+    const Provenance provenance = session_checks::provenanceNow("pivot", r.poses_used, r.residual_rms);
+    msg << "; " << write("calibrate_pivot", caller, StaticEdge(req.tool_frame, req.tip_frame, tipTransform(r), provenance),
+                         true);
+    reply.stored = true;
+  }
+  reply.message = msg.str();
+  return reply;
+}
+
+std::string NavigationSession::setTransform(StaticEdge edge, bool store, const std::string& caller) {
+  checkFrameName(edge.parent, "field 'parent_frame'");
+  checkFrameName(edge.child, "field 'child_frame'");
+  edge.provenance = session_checks::provenanceNow("set_transform", 0, 0.0);
+  return write("set_transform", caller, edge, store);
+}
+
+FrameListing NavigationSession::listFrames() const {
+  FrameListing listing;
+  for (FrameInfo& f : graph_->listFrames()) {
+    FrameRow row;
+    const TrackedBodyConfig* body = scene_.findTrackedBody(f.name);
+    row.topic = body ? body->topic : "";
+    row.record = store_->record(f.name);
+    row.frame = std::move(f);
+    listing.frames.push_back(std::move(row));
+  }
+  for (const SkippedEntry& s : store_->skipped()) {
+    listing.problems.push_back("stored calibration " + s.edge.name() + " skipped at start: " + s.reason);
+  }
+  return listing;
+}
+
+std::string NavigationSession::saveCalibration(const std::string& caller) { return store_->saveNow(caller); }
+
+std::string NavigationSession::setLocked(bool locked, const std::string& caller) {
+  const std::string message = store_->setLocked(locked, caller);
+  listener_.log(LogLevel::Warn, message + " (by " + caller + ")");
+  return message;
+}
+
+}  // namespace surgnav
