@@ -47,8 +47,8 @@ struct OurScene {
   double newest = 0.0;
   explicit OurScene(bool memo = true) : graph(graphConfig(memo)) {
     TrackedEdgeConfig cfg;
-    cfg.buffer_duration = kBuffer;
-    cfg.max_age = 1e9;  // benchmark clocks are synthetic
+    cfg.rules.buffer_duration = kBuffer;
+    cfg.rules.max_age = 1e9;  // benchmark clocks are synthetic
     cfg.default_covariance = diagCov(2.5e-4, 1e-3);
     graph.setTracked("tracker", "patient_ref", cfg);
     graph.setTracked("tracker", "pointer", cfg);

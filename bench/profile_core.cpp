@@ -7,10 +7,11 @@
 //   latest_nomemo    graph_lookup_latest_nomemo (full composition)
 //   interpolated     graph_lookup_interpolated (explicit stamps)             interpolated_tf2: its peer
 //   insert           graph_insert (one sample into a full buffer)            insert_tf2: its peer
-//   node_tick        the core work of one tick of the node-level load (bench/load_scene.yaml through the scene
-//                    builder, as surgnav_node builds it): 10 bodies ingested (TrackedBody::ingest, marker error
-//                    model) and after each the on_update watches whose chain holds the body looked up
-//                    (tryLookup); divide by 10 for one tracker message
+//   node_tick        the core work of one tick of the node-level load (bench/load_scene.yaml in a NavigationSession,
+//                    as surgnav_node runs it): 10 tracker messages ingested (the clock, the tracker-input rules, the
+//                    marker error model, the pivot collection, the listener's /tf call) and after each the on_update
+//                    watches whose chain holds the body evaluated and handed to the listener; divide by 10 for one
+//                    tracker message
 //   profile_core <operation> [iterations]
 #include <algorithm>
 #include <cstdio>
@@ -23,6 +24,7 @@
 #include <tf2/buffer_core.h>
 
 #include "surgnav/core/error_bounds.h"
+#include "surgnav/core/navigation_session.h"
 #include "surgnav/core/scene_config.h"
 #include "surgnav/core/scene_graph.h"
 #include "surgnav/core/tracked_body.h"
@@ -45,31 +47,38 @@ __attribute__((noinline)) void profileLoop(long n, F&& f) {
   for (long i = 0; i < n; ++i) f(i);
 }
 
-struct NodeScene {
-  SceneConfig scene;
-  std::unique_ptr<FrameGraph> graph;
-  std::vector<std::unique_ptr<TrackedBody>> bodies;
-  std::vector<FrameId> body_frames;
-  std::vector<std::vector<FrameId>> watch_paths;
-  std::vector<LookupResult> results;
-  double t = 1.7e9;
-  NodeScene() {
-    scene = loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/bench/load_scene.yaml");
-    graph = buildFrameGraph(scene, /*external_clock=*/true);
-    for (const TrackedBodyConfig& c : scene.tracked_bodies) {
-      bodies.push_back(std::make_unique<TrackedBody>(c));
-      body_frames.push_back(graph->frameId(c.frame));
+/// A listener that only keeps what the node would publish (no ROS): the watches' bounds summed into the sink.
+struct SinkListener : SessionListener {
+  bool warm = false;  // after the warm-up every watch must be valid
+  void watchUpdated(const SessionWatch& w) override {
+    if (warm && !w.result.ok()) {
+      std::fprintf(stderr, "watch %s: %s\n", w.config.name.c_str(), w.result.message.c_str());
+      std::abort();
     }
-    results.resize(scene.watches.size());
-    watch_paths.resize(scene.watches.size());
-    tick(/*lookups=*/false);               // every body has data before the first lookup
-    for (int k = 0; k < 200; ++k) tick();  // warm-up: paths known, buffers allocated
+    g_sink = g_sink + w.result.point.position.bound;
   }
-  void tick(bool lookups = true) {
+  void checkUpdated(const CheckState&) override {}
+  void bodySample(std::size_t, const TrackedBodyConfig&, Stamp, const RigidPose& T) override { g_sink = g_sink + T.t.x(); }
+  void chainSample(const KinematicChainEdges&, Stamp, const std::vector<std::pair<const ChainJoint*, RigidPose>>&) override {}
+  void staticEdgesChanged(const std::vector<StaticEdge>&) override {}
+  void log(LogLevel, const std::string&) override {}
+};
+
+struct NodeScene {
+  SinkListener listener;
+  std::unique_ptr<NavigationSession> session;
+  double t = 1.7e9;
+  const std::string frame_id = "tracker";
+  NodeScene() {
+    session = std::make_unique<NavigationSession>(
+        loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/bench/load_scene.yaml"), "", listener);
+    session->start();
+    for (int k = 0; k < 200; ++k) tick();  // warm-up: paths known, buffers allocated
+    listener.warm = true;
+  }
+  void tick() {
     t += 1e-3;
-    graph->setCurrentTime(t);
-    const std::string frame_id = "tracker";
-    for (std::size_t i = 0; i < bodies.size(); ++i) {
+    for (std::size_t i = 0; i < session->bodyCount(); ++i) {
       const RigidPose T = load::bodyPose(static_cast<int>(i), t - 1.7e9);
       const Quat q(T.R);
       TrackerMessage m;
@@ -78,19 +87,7 @@ struct NodeScene {
       m.receive_time = t;
       m.position = T.t;
       m.q_xyzw = Eigen::Vector4d(q.x(), q.y(), q.z(), q.w());
-      if (bodies[i]->ingest(*graph, m) != SampleOutcome::Accepted) std::abort();
-      for (std::size_t w = 0; lookups && w < scene.watches.size(); ++w) {
-        const std::vector<FrameId>& path = watch_paths[w];
-        if (!path.empty() && std::find(path.begin(), path.end(), body_frames[i]) == path.end()) continue;
-        const WatchConfig& c = scene.watches[w];
-        graph->tryLookup(c.target, c.source, 0.0, c.point, c.confidence, results[w]);
-        if (!results[w].ok()) {
-          std::fprintf(stderr, "watch %s: %s\n", c.name.c_str(), results[w].message.c_str());
-          std::abort();
-        }
-        watch_paths[w] = results[w].path;
-        g_sink = g_sink + results[w].point.position.bound;
-      }
+      if (session->ingest(i, m) != SampleOutcome::Accepted) std::abort();
     }
   }
 };

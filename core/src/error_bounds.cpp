@@ -25,7 +25,8 @@ double chi2inv3(double confidence) {
   // per thread, so the Newton iteration runs once per confidence, not once per query.
   static const double kQuantileAtDefault = chi2inv3Uncached(kDefaultConfidence);
   if (confidence == kDefaultConfidence) return kQuantileAtDefault;
-  thread_local double last_confidence = -1.0, last_quantile = 0.0;
+  thread_local double last_confidence __attribute__((tls_model("initial-exec"))) = -1.0;
+  thread_local double last_quantile __attribute__((tls_model("initial-exec"))) = 0.0;
   if (confidence != last_confidence) {
     last_quantile = chi2inv3Uncached(confidence);
     last_confidence = confidence;
@@ -163,8 +164,9 @@ double chi2inv(double confidence, int dof) {
     throw InvalidInputError(s.str());
   }
   // The consistency checks ask for the same (confidence, dof) at every update: remember the last one per thread.
-  thread_local double last_confidence = -1.0, last_quantile = 0.0;
-  thread_local int last_dof = 0;
+  thread_local double last_confidence __attribute__((tls_model("initial-exec"))) = -1.0;
+  thread_local double last_quantile __attribute__((tls_model("initial-exec"))) = 0.0;
+  thread_local int last_dof __attribute__((tls_model("initial-exec"))) = 0;
   if (confidence != last_confidence || dof != last_dof) {
     last_quantile = chi2invUncached(confidence, dof);
     last_confidence = confidence;

@@ -260,7 +260,7 @@ void FrameGraph::removeEdge(const std::string& parent, const std::string& child)
 bool FrameGraph::advanceClock(Stamp stamp) {
   Stamp current = now_.load(std::memory_order_acquire);
   while (true) {
-    if (stamp < current - config_.time_jump_tolerance) return false;
+    if (current - stamp > config_.time_jump_tolerance) return false;
     if (stamp <= current) return true;
     if (now_.compare_exchange_weak(current, stamp, std::memory_order_acq_rel)) {
       bumpVersion();
@@ -283,7 +283,7 @@ InsertResult FrameGraph::setCurrentTime(Stamp now) {
   if (config_.external_clock) {
     // The clock is the caller's: it may move back by less than the tolerance (a slower clock source).
     const Stamp current = now_.load(std::memory_order_acquire);
-    if (now >= current - config_.time_jump_tolerance) {
+    if (current - now <= config_.time_jump_tolerance) {
       if (now != current) {
         now_.store(now, std::memory_order_release);
         bumpVersion();
@@ -294,7 +294,7 @@ InsertResult FrameGraph::setCurrentTime(Stamp now) {
     return InsertResult::Inserted;
   }
   std::unique_lock<std::shared_mutex> lock(topology_mutex_);
-  if (now >= now_.load(std::memory_order_acquire) - config_.time_jump_tolerance) {
+  if (now_.load(std::memory_order_acquire) - now <= config_.time_jump_tolerance) {
     return InsertResult::Inserted;  // someone else handled the jump
   }
   clearBuffersLocked(now);
@@ -304,14 +304,14 @@ InsertResult FrameGraph::setCurrentTime(Stamp now) {
 InsertResult FrameGraph::admitStamp(Stamp stamp) {
   if (config_.external_clock) {
     const Stamp current = now();
-    return (current > Stamp() && stamp > current + config_.future_tolerance) ? InsertResult::RejectedFuture
+    return (current > Stamp() && stamp - current > config_.future_tolerance) ? InsertResult::RejectedFuture
                                                                          : InsertResult::Inserted;
   }
   advanceClock(stamp);  // a lagging sample never clears the others: only setCurrentTime decides a jump
   return InsertResult::Inserted;
 }
 
-InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample sample, bool check_covariance,
+InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample& sample, bool check_covariance,
                                       bool validated) {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId c = findFrameLocked(body);
@@ -397,7 +397,7 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
   return insertSample(body, s, covariance.has_value(), covariance_validated);
 }
 
-InsertResult FrameGraph::addCheckedSample(const std::string& body, TrackedSample sample, bool covariance_given,
+InsertResult FrameGraph::addCheckedSample(const std::string& body, TrackedSample& sample, bool covariance_given,
                                           bool covariance_validated) {
   checkStamp(sample.stamp, body);
   sample.valid = true;

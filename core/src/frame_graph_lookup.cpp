@@ -19,6 +19,7 @@ constexpr int kLookupAttempts = 3;
 /// so the happy path does not allocate after warm-up and readers share nothing.
 struct Scratch {
   std::vector<FrameId> up_source, up_target;
+  std::vector<FrameId> new_path;
   std::uint64_t memo_graph = 0;    // serial of the graph the memo belongs to (0 = none)
   std::uint64_t memo_version = 0;  // the graph's version when it was computed
   std::string memo_target, memo_source;
@@ -29,7 +30,9 @@ struct Scratch {
 };
 
 Scratch& scratch() {
-  thread_local Scratch s;
+  // initial-exec: the library is loaded with the program, so its thread-locals are static TLS and read without a
+  // __tls_get_addr call (~300 instructions per tracker message of the node, doc/scaling.md).
+  thread_local Scratch s __attribute__((tls_model("initial-exec")));
   return s;
 }
 
@@ -41,10 +44,10 @@ bool finiteReport(const LookupResult& r) {
          std::isfinite(o.worst_case) && r.T_target_source.covariance().allFinite();
 }
 
+// The path and its names are kept (lookupOnce replaces them only when the walk finds another path; a failure
+// before the walk clears them, clearPath).
 void resetResult(LookupResult& out, Stamp time) {
   out.status = LookupStatus::Ok;
-  out.path.clear();
-  out.path_names.clear();
   out.stamp = Stamp();
   out.max_interpolated_rotation = 0.0;
   out.warning.clear();
@@ -53,6 +56,11 @@ void resetResult(LookupResult& out, Stamp time) {
   out.requested_time = time;
   out.available_begin = out.available_end = Stamp();
   out.message.clear();
+}
+
+void clearPath(LookupResult& out) {
+  out.path.clear();
+  out.path_names.clear();
 }
 
 }  // namespace
@@ -152,6 +160,8 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
 bool FrameGraph::lookupOnce(const std::string& target, const std::string& source, Stamp time,
                             const Vec3& point_source, double confidence, LookupResult& out) const {
   resetResult(out, time);
+  // A failure before the walk has no path.
+  if (target.empty() || source.empty() || !time.valid() || !point_source.allFinite()) clearPath(out);
   if (target.empty() || source.empty()) {
     return failLookup(out, LookupStatus::InvalidArgument,
                       std::string(target.empty() ? "target" : "source") + " frame name is empty");
@@ -164,6 +174,7 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   }
   if (confidence == 0.0) confidence = kDefaultConfidence;
   if (!(confidence > 0.0 && confidence < 1.0)) {
+    clearPath(out);
     return failLookup(out, LookupStatus::InvalidArgument, "confidence must be in (0, 1), got " + fmtTime(confidence));
   }
 
@@ -183,6 +194,7 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   const FrameId t_id = findFrameLocked(target);
   if (s_id == kNoFrame || t_id == kNoFrame) {
     const std::string& name = (t_id == kNoFrame) ? target : source;
+    clearPath(out);
     return failLookup(out, LookupStatus::UnknownFrame,
                       "unknown frame '" + name + "' (" + (t_id == kNoFrame ? "target" : "source") + " of the query '" +
                           target + "' <- '" + source + "')");
@@ -195,6 +207,7 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   for (FrameId a = s_id; a != kNoFrame; a = frames_[a]->parent) us.push_back(a);
   for (FrameId a = t_id; a != kNoFrame; a = frames_[a]->parent) ut.push_back(a);
   if (us.back() != ut.back()) {
+    clearPath(out);
     failLookup(out, LookupStatus::NotConnected,
                "frames '" + target + "' and '" + source + "' are not connected (their roots are '" +
                    frames_[ut.back()]->name + "' and '" + frames_[us.back()]->name + "')");
@@ -207,10 +220,17 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
     --i;
     --j;
   }
-  for (std::size_t k = 0; k <= i; ++k) out.path.push_back(us[k]);
-  for (std::size_t k = j; k-- > 0;) out.path.push_back(ut[k]);
-  out.path_names.resize(out.path.size());
-  for (std::size_t k = 0; k < out.path.size(); ++k) out.path_names[k] = frames_[out.path[k]]->name;
+  std::vector<FrameId>& path = sc.new_path;
+  path.clear();
+  for (std::size_t k = 0; k <= i; ++k) path.push_back(us[k]);
+  for (std::size_t k = j; k-- > 0;) path.push_back(ut[k]);
+  // The names only when the path changed: a reused result (a watch asks for the same chain at every sample) keeps
+  // them, and path_names always belongs to path (see resetResult).
+  if (sc.new_path != out.path) {
+    out.path = sc.new_path;
+    out.path_names.resize(out.path.size());
+    for (std::size_t k = 0; k < out.path.size(); ++k) out.path_names[k] = frames_[out.path[k]]->name;
+  }
 
   // Placeholders first, on both half-chains: whatever the data, a chain through one is not calibrated.
   const std::pair<const std::vector<FrameId>*, std::size_t> halves[2] = {{&us, i}, {&ut, j}};

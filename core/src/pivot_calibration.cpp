@@ -308,6 +308,7 @@ void PivotCollector::start(const std::string& tool) {
 }
 
 void PivotCollector::add(const std::string& tool, const RigidPose& T) {
+  if (!running_.load(std::memory_order_acquire)) return;
   std::lock_guard<std::mutex> lock(mutex_);
   if (!running_ || tool != tool_) return;
   if (poses_.size() >= max_poses_) {

@@ -222,7 +222,8 @@ class FrameGraph {
   /// A sample whose pose the caller has already checked (finite, sample.q unit and sample.pose.R its matrix: the
   /// tracker-input rules of tracked_body.h check a driver's quaternion once, with their own tolerance). The
   /// covariance as for the overloads above (covariance_given false = the edge's default).
-  InsertResult addCheckedSample(const std::string& body, TrackedSample sample, bool covariance_given,
+  /// `sample` is the caller's scratch: the graph may change it (the default covariance, a lost report's stamp).
+  InsertResult addCheckedSample(const std::string& body, TrackedSample& sample, bool covariance_given,
                                 bool covariance_validated);
   /// The tracker reported the body lost at `stamp`: the edge is MISSING until a newer valid sample. A stamp
   /// older than the newest sample (a receive time behind the driver's stamps) is placed just after it.
@@ -278,7 +279,7 @@ class FrameGraph {
   void checkTreeEdgeLocked(FrameId parent, FrameId child) const;
   void setStaticImpl(const StaticEdge& edge, bool replace);
   /// check_covariance: the sample carries its own covariance (else the edge's default); validated: it needs no check.
-  InsertResult insertSample(const std::string& body, TrackedSample sample, bool check_covariance,
+  InsertResult insertSample(const std::string& body, TrackedSample& sample, bool check_covariance,
                             bool validated = false);
   /// false when stamp is a backwards jump of the clock (setCurrentTime only)
   bool advanceClock(Stamp stamp);

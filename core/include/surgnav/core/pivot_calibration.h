@@ -56,6 +56,7 @@
 // the gates are the angular spread and the condition number; tip_covariance is the accuracy figure.
 #pragma once
 
+#include <atomic>
 #include <mutex>
 #include <string>
 #include <vector>
@@ -146,7 +147,7 @@ class PivotCollector {
   void requireRunning(const std::string& tool) const;
   mutable std::mutex mutex_;
   std::size_t max_poses_;
-  bool running_ = false;
+  std::atomic<bool> running_{false};  // read without the lock by add() (the tracker thread, per sample)
   std::string tool_;
   std::vector<RigidPose> poses_;
   std::size_t dropped_ = 0;

@@ -50,8 +50,9 @@ class Stamp {
   static constexpr std::int64_t kInvalidNs = std::numeric_limits<std::int64_t>::min();
   constexpr Stamp(std::int64_t ns, Exact) : ns_(ns) {}
   static std::int64_t fromSeconds(double s) {
-    if (!std::isfinite(s) || std::abs(s) > 9.2e9) return kInvalidNs;
-    return std::llround(s * 1e9);
+    if (!(std::abs(s) <= 9.2e9)) return kInvalidNs;  // NaN, Inf and beyond +-292 years
+    const double ns = s * 1e9;
+    return static_cast<std::int64_t>(ns + (ns >= 0.0 ? 0.5 : -0.5));  // round half away from zero, inline
   }
 
   std::int64_t ns_ = 0;

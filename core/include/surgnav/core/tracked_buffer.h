@@ -89,7 +89,7 @@ class TimeBuffer {
 
   const BufferRules& rules() const { return rules_; }  ///< changed only by reconfigure (caller serialises)
 
-  InsertResult insert(Sample s) {
+  InsertResult insert(const Sample& s) {
     std::unique_lock<std::shared_mutex> lock(mutex_);
     if (count_ > 0) {
       const Stamp newest = at(count_ - 1).stamp;
@@ -103,7 +103,11 @@ class TimeBuffer {
           ++dropped_out_of_order_;
           return InsertResult::DroppedOutOfOrder;
         }
-        s.stamp = newest + 1e-6;  // a lost report describes the body from now on
+        Sample lost = s;
+        lost.stamp = newest + 1e-6;  // a lost report describes the body from now on
+        pushBack(lost);
+        prune();
+        return InsertResult::Inserted;
       }
     }
     pushBack(s);
@@ -181,7 +185,7 @@ class TimeBuffer {
     if (count_ == 0) return fail.status = BufferStatus::NoData;
     const Sample& newest = at(count_ - 1);
     const Sample& oldest = at(0);
-    if (!newest.valid && (latest || t >= newest.stamp - kSameStampTolerance)) {
+    if (!newest.valid && (latest || t - newest.stamp >= -kSameStampTolerance)) {
       fail.lost_at = newest.stamp;
       return fail.status = BufferStatus::Missing;
     }
@@ -194,16 +198,16 @@ class TimeBuffer {
       return fail.status = BufferStatus::Stale;
     }
     const double tol = rules_.extrapolation_tolerance;
-    if (t > newest.stamp + tol || t < oldest.stamp - tol) {
+    if (t - newest.stamp > tol || oldest.stamp - t > tol) {
       fail.begin = oldest.stamp;
       fail.end = newest.stamp;
       return fail.status = BufferStatus::Extrapolation;
     }
     const Sample* s0;
     const Sample* s1 = nullptr;
-    if (t >= newest.stamp - kSameStampTolerance) {
+    if (t - newest.stamp >= -kSameStampTolerance) {
       s0 = &newest;
-    } else if (t <= oldest.stamp + kSameStampTolerance) {
+    } else if (t - oldest.stamp <= kSameStampTolerance) {
       s0 = &oldest;
     } else {
       const std::size_t k = lowerBound(t);  // 0 < k < count
