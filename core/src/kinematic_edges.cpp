@@ -46,12 +46,13 @@ KinematicChainConfig parseKinematicChain(const YamlReader& in, const YAML::Node&
   entry = "kinematic chain '" + c.name + "'";
   in.checkKeys(n, entry,
                {"name", "parent", "urdf_file", "urdf_param", "root_link", "tip_link", "joint_states_topic", "max_age",
-                "joint_errors", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"},
+                "device", "joint_errors", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"},
                {"name", "parent", "root_link", "tip_link", "joint_states_topic"});
   c.parent = in.string(n, "parent", entry, true);
   c.root_link = in.string(n, "root_link", entry, true);
   c.tip_link = in.string(n, "tip_link", entry, true);
   c.joint_states_topic = in.string(n, "joint_states_topic", entry, true);
+  c.device = in.string(n, "device", entry, false, c.name);
   c.max_age = in.number(n, "max_age", entry, c.max_age);
   if (!(c.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s", n["max_age"]);
   const bool file = YamlReader::has(n, "urdf_file"), param = YamlReader::has(n, "urdf_param");

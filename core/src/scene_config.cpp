@@ -136,8 +136,9 @@ TrackedBodyConfig parseTrackedBody(const YamlReader& in, const YAML::Node& b, si
   entry = "tracked body '" + t.frame + "'";
   in.checkKeys(b, entry,
                {"frame", "parent", "topic", "message_type", "index", "frame_id", "max_age", "unit_scale",
-                "max_distance", "fit_error_topic", "error_model"});
+                "max_distance", "fit_error_topic", "error_model", "device"});
   t.parent = in.string(b, "parent", entry, true);
+  t.device = in.string(b, "device", entry, false, t.parent);
   t.topic = in.string(b, "topic", entry, true);
   t.message_type = parseMessageType(in, b, entry);
   if (t.message_type == TrackerMessageType::PoseArray) {
@@ -175,8 +176,43 @@ StaticEdge parseStaticEdge(const YamlReader& in, const YAML::Node& e, size_t i, 
   const std::string child = in.string(e, "child", entry, true);
   entry = "static edge '" + parent + " -> " + child + "'";
   in.checkKeys(e, entry,
-               {"parent", "child", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"});
-  return in.edge(e, entry, parent, child, bound_sigmas);
+               {"parent", "child", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder",
+                "image"});
+  StaticEdge se = in.edge(e, entry, parent, child, bound_sigmas);
+  const YAML::Node img = e["image"];
+  if (img.IsDefined() && !img.IsNull()) {
+    const std::string ie = entry + ": image";
+    if (!img.IsMap()) in.fail(ie, "must be a map {pixel_spacing, pixel_spacing_sigma, elevation_sigma}", img);
+    in.checkKeys(img, ie, {"pixel_spacing", "pixel_spacing_sigma", "elevation_sigma"}, {"pixel_spacing"});
+    ImageSpec spec;
+    const auto sp = in.numbers(img["pixel_spacing"], "'pixel_spacing' (m/pixel along x (columns), y (rows))", ie, 2);
+    spec.pixel_spacing = Eigen::Vector2d(sp[0], sp[1]);
+    if (YamlReader::has(img, "pixel_spacing_sigma")) {
+      const auto ss = in.numbers(img["pixel_spacing_sigma"], "'pixel_spacing_sigma' (m/pixel)", ie, 2);
+      spec.pixel_spacing_sigma = Eigen::Vector2d(ss[0], ss[1]);
+    }
+    spec.elevation_sigma = in.number(img, "elevation_sigma", ie, 0.0);
+    try {
+      checkImageSpec(spec, ie);
+    } catch (const InvalidInputError& ex) {
+      in.fail(ie, ex.what(), img);
+    }
+    se.image = spec;
+  }
+  return se;
+}
+
+DeviceConfig parseDevice(const YamlReader& in, const YAML::Node& n, size_t i) {
+  std::string entry = "device #" + std::to_string(i + 1);
+  if (!n.IsMap()) in.fail(entry, "must be a map", n);
+  DeviceConfig d;
+  d.name = in.string(n, "name", entry, true);
+  entry = "device '" + d.name + "'";
+  in.checkKeys(n, entry, {"name", "clock_offset", "clock_offset_sigma", "stamp_jitter"}, {"name"});
+  d.clock_offset = in.number(n, "clock_offset", entry, 0.0);
+  d.clock_offset_sigma = in.number(n, "clock_offset_sigma", entry, 0.0);
+  d.stamp_jitter = in.number(n, "stamp_jitter", entry, 0.0);
+  return d;
 }
 
 WatchConfig parseWatch(const YamlReader& in, const YAML::Node& w, size_t i) {
@@ -185,10 +221,11 @@ WatchConfig parseWatch(const YamlReader& in, const YAML::Node& w, size_t i) {
   WatchConfig wc;
   wc.name = in.string(w, "name", entry, true);
   entry = "watch '" + wc.name + "'";
-  in.checkKeys(w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate", "igtl_name"});
+  in.checkKeys(w, entry, {"name", "target", "source", "point", "confidence", "mode", "rate", "igtl_name", "pixel"});
   wc.target = in.string(w, "target", entry, true);
   wc.source = in.string(w, "source", entry, true);
   wc.point = in.vec3(w, "point", entry, Vec3::Zero());
+  wc.pixel = in.boolean(w, "pixel", entry, false);
   wc.confidence = in.number(w, "confidence", entry, wc.confidence);
   if (!(wc.confidence > 0.0 && wc.confidence < 1.0))
     in.fail(entry, "confidence must be in (0, 1), got " + w["confidence"].Scalar(), w["confidence"]);
@@ -299,6 +336,17 @@ StaticEdge* SceneConfig::findStaticEdge(const std::string& child) {
   return nullptr;
 }
 
+const DeviceConfig* SceneConfig::findDevice(const std::string& name) const {
+  for (const auto& d : devices)
+    if (d.name == name) return &d;
+  return nullptr;
+}
+
+const ImageSpec* SceneConfig::findImage(const std::string& frame) const {
+  const StaticEdge* e = findStaticEdge(frame);
+  return e && e->image ? &*e->image : nullptr;
+}
+
 const WatchConfig* SceneConfig::findWatch(const std::string& name) const {
   for (const auto& w : watches)
     if (w.name == name) return &w;
@@ -322,8 +370,8 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
   s.source_name = source_name;
   if (!root.IsDefined() || root.IsNull()) in.fail("", "empty scene");
   in.checkKeys(root, "top level",
-               {"frames", "tracked_bodies", "static_edges", "watches", "kinematic_chains", "consistency_checks",
-                "calibration_file", "locked", "bound_sigmas", "interpolation"});
+               {"frames", "devices", "tracked_bodies", "static_edges", "watches", "kinematic_chains",
+                "consistency_checks", "calibration_file", "locked", "bound_sigmas", "interpolation"});
 
   std::vector<DeclaredFrame> declared;
   const YAML::Node frames = in.list(root, "frames");
@@ -339,6 +387,8 @@ SceneConfig parseSceneConfig(const YAML::Node& root, const std::string& source_n
     entry = "frame '" + name + "'";
     declared.push_back({name, in.string(f, "parent", entry, false), entry + lineSuffix(f)});
   }
+  const YAML::Node devices = in.list(root, "devices");
+  for (size_t i = 0; i < devices.size(); ++i) s.devices.push_back(parseDevice(in, devices[i], i));
   const YAML::Node bodies = in.list(root, "tracked_bodies");
   for (size_t i = 0; i < bodies.size(); ++i) s.tracked_bodies.push_back(parseTrackedBody(in, bodies[i], i));
   // bound_sigmas first: the edges' worst-case sources follow from it.
@@ -388,6 +438,10 @@ std::string describeScene(const SceneConfig& s) {
   std::ostringstream o;
   o << "scene " << s.source_name << ": " << s.frames.size() << " frames, " << s.tracked_bodies.size()
     << " tracked bodies, " << s.static_edges.size() << " static edges, " << s.watches.size() << " watches\n";
+  for (const DeviceConfig& d : s.devices) {
+    o << "  device " << d.name << ": clock_offset " << d.clock_offset << " s, clock_offset_sigma "
+      << d.clock_offset_sigma << " s, stamp_jitter " << d.stamp_jitter << " s\n";
+  }
   for (const auto& f : s.frames) {
     o << "  frame " << f.name;
     if (f.kind == FrameConfig::Kind::Root) {
@@ -401,7 +455,7 @@ std::string describeScene(const SceneConfig& s) {
         o << " (" << b->error_model.markers.size() << " markers, FLE " << b->error_model.fle_rms * 1e3 << " mm RMS, "
           << toString(b->error_model.fit) << " fit)";
       o << ", max_age " << b->max_age << " s, unit_scale " << b->unit_scale << ", max_distance " << b->max_distance
-        << " m";
+        << " m, device " << b->device;
       if (!b->fit_error_topic.empty()) o << ", fit error " << b->fit_error_topic;
     } else if (f.kind == FrameConfig::Kind::Joint) {
       o << " <- " << f.parent << " robot joint (chain " << findKinematicChain(s, f.name)->name << ")";
@@ -410,6 +464,10 @@ std::string describeScene(const SceneConfig& s) {
       o << " <- " << f.parent << " static: t = [" << e->translation().transpose() << "] m, sigma_t = ["
         << e->covariance().diagonal().head<3>().cwiseSqrt().transpose() << "] m"
         << (e->placeholder ? " (placeholder)" : "");
+      if (e->image) {
+        o << ", image: pixel spacing [" << e->image->pixel_spacing.transpose() << "] m/pixel, elevation sigma "
+          << e->image->elevation_sigma << " m";
+      }
     }
     o << "\n";
   }
@@ -417,7 +475,7 @@ std::string describeScene(const SceneConfig& s) {
     o << "  watch " << w.name << ": " << w.source << " in " << w.target << " at [" << w.point.transpose()
       << "] m, confidence " << w.confidence << ", "
       << (w.mode == WatchMode::OnUpdate ? "on_update" : "rate " + std::to_string(w.rate) + " Hz")
-      << (w.igtl_name.empty() ? "" : ", igtl_name " + w.igtl_name) << "\n";
+      << (w.igtl_name.empty() ? "" : ", igtl_name " + w.igtl_name) << (w.pixel ? " (pixels)" : "") << "\n";
   }
   for (const auto& c : s.kinematic_chains) {
     o << "  kinematic chain " << c.name << ": " << c.chain->robotName() << " " << c.root_link << " .. " << c.tip_link

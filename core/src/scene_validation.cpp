@@ -210,11 +210,58 @@ void checkValues(const SceneConfig& s, const YamlReader& in) {
 
 }  // namespace
 
+/// Devices: valid unique names and clock figures; every device a body or chain names exists afterwards (one with
+/// offset 0 is added for a name not declared, such as the default: the body's parent frame).
+void checkDevices(SceneConfig& s, const YamlReader& in) {
+  std::set<std::string> names;
+  for (const DeviceConfig& d : s.devices) {
+    const std::string entry = "device '" + d.name + "'";
+    if (!validWatchName(d.name)) in.fail(entry, "invalid device name (expected [A-Za-z][A-Za-z0-9_]*)");
+    if (!names.insert(d.name).second) in.fail(entry, "duplicate device");
+    if (!(std::abs(d.clock_offset) <= kMaxClockOffset)) {
+      in.fail(entry, "clock_offset must be within +-" + fmt(kMaxClockOffset) + " s (synchronise the clocks first), got " +
+                         fmt(d.clock_offset));
+    }
+    for (const auto& [v, what] : {std::make_pair(d.clock_offset_sigma, "clock_offset_sigma"),
+                                  std::make_pair(d.stamp_jitter, "stamp_jitter")}) {
+      if (!(v >= 0.0 && v <= kMaxTimeSigma)) {
+        in.fail(entry, std::string(what) + " must be in [0, " + fmt(kMaxTimeSigma) + "] s, got " + fmt(v));
+      }
+    }
+  }
+  auto use = [&](const std::string& device, const std::string& entry) {
+    if (!validWatchName(device)) in.fail(entry, "invalid device name '" + device + "' (expected [A-Za-z][A-Za-z0-9_]*)");
+    if (names.insert(device).second) s.devices.push_back(DeviceConfig{device, 0.0, 0.0, 0.0});
+  };
+  for (const TrackedBodyConfig& b : s.tracked_bodies) use(b.device, "tracked body '" + b.frame + "'");
+  for (const KinematicChainConfig& c : s.kinematic_chains) use(c.device, "kinematic chain '" + c.name + "'");
+}
+
+/// Image frames and pixel watches: a pixel watch's source has an image.
+void checkImages(const SceneConfig& s, const YamlReader& in) {
+  for (const StaticEdge& e : s.static_edges) {
+    if (!e.image) continue;
+    try {
+      checkImageSpec(*e.image, "image");
+    } catch (const InvalidInputError& ex) {
+      in.fail("static edge '" + e.parent + " -> " + e.child + "'", ex.what());
+    }
+  }
+  for (const WatchConfig& w : s.watches) {
+    if (w.pixel && !s.findImage(w.source)) {
+      in.fail("watch '" + w.name + "'", "pixel: true needs an image source frame, but '" + w.source +
+                                            "' is not the child of a static edge with 'image:'");
+    }
+  }
+}
+
 void checkSceneStructure(SceneConfig& s, const std::vector<DeclaredFrame>& declared) {
   const YamlReader in(s.source_name);
   const std::set<std::string> known = checkTree(s, declared, in);
   checkWatches(s, known, in);
   checkValues(s, in);
+  checkDevices(s, in);
+  checkImages(s, in);
 }
 
 void validateSceneConfig(SceneConfig& scene) {

@@ -42,6 +42,7 @@ struct KinematicChainConfig {
   std::string urdf_param;          ///< a ROS parameter holding the URDF text (the node reads it)
   std::string root_link, tip_link;
   std::string joint_states_topic;  ///< sensor_msgs/JointState
+  std::string device;              ///< its device (`devices:`); default: the chain's name (a robot is its own clock)
   double max_age = 0.2;            ///< s, > 0
   std::map<std::string, JointErrorModel> joint_errors;
   StaticEdge attachment;           ///< parent -> root_link (a static edge of the scene)

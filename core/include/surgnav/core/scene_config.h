@@ -14,9 +14,17 @@
 //   frames:                      # frames that are not the child of a tracked body or static edge (roots),
 //     - name: tracker            # or any frame, to state its parent explicitly (checked against the edge)
 //       parent: ""               # empty / absent = a root
+//   devices:                     # clocks (CONVENTIONS.md section 9; doc/time.md): graph time = stamp + clock_offset
+//     - name: tracker2           # required, [A-Za-z][A-Za-z0-9_]*; a body or chain names it with `device:`
+//       clock_offset: 0.0        # s, |.| <= 10; a stored ~calibrate_time_offset replaces it
+//       clock_offset_sigma: 0.0  # s, >= 0: how well the offset is known
+//       stamp_jitter: 0.0        # s, >= 0: the spread of one stamp around its true time
+//                                # A sample's time uncertainty sigma_t^2 = clock_offset_sigma^2 + stamp_jitter^2
+//                                # adds V sigma_t^2 V^T (V the body's velocity) to its covariance.
 //   tracked_bodies:
 //     - frame: pointer           # required; the body frame (child of the tracked edge)
 //       parent: tracker          # required; the tracker frame (header.frame_id of the messages)
+//       device: tracker          # its clock (default: the parent frame's name, offset 0 unless declared)
 //       topic: /ndi/pointer      # required
 //       message_type: PoseStamped  # PoseStamped | TransformStamped | PoseWithCovarianceStamped | PoseArray
 //       index: 0                 # PoseArray only (required there): the body's position in the array
@@ -48,6 +56,10 @@
 //       covariance: [36] | sigmas: [6]    # as for a fixed error model; default 0 (exact)
 //       bounds: [6]                       # optional worst-case bounds (m, rad), each >= 0
 //       placeholder: false                # true = stands in until a calibration/registration replaces it
+//       image:                            # the child is an ultrasound image frame (doc/ultrasound.md)
+//         pixel_spacing: [8.0e-5, 7.4e-5]       # required, m/pixel along x (columns) and y (rows), > 0
+//         pixel_spacing_sigma: [0.0, 0.0]       # m/pixel, >= 0
+//         elevation_sigma: 0.0                  # m, >= 0: beam thickness (out-of-plane) standard deviation
 //   watches:
 //     - name: pointer_tip_in_ct  # required, [A-Za-z][A-Za-z0-9_]* (also the ~<name>/pose topic)
 //       target: ct               # required, a known frame
@@ -56,6 +68,7 @@
 //       confidence: 0.95         # in (0, 1)
 //       mode: on_update          # on_update | rate
 //       rate: 0                  # Hz; required > 0 for mode rate; with on_update, > 0 = also at this rate
+//       pixel: false             # true: point is (u, v, 0) in pixels of the source, an image frame
 //       igtl_name: PointerTipToCt  # OpenIGTLink device name (surgnav_igtl_bridge, doc/slicer.md): 1..20 of
 //                                  # [A-Za-z0-9_]; default CamelCase <Source>To<Target>, refused by the
 //                                  # bridge when that is longer than 20
@@ -67,6 +80,7 @@
 //       root_link: base_link     # required; every link root_link .. tip_link becomes a frame
 //       tip_link: tool0          # required
 //       joint_states_topic: /joint_states  # required, sensor_msgs/JointState (names matched, any order)
+//       device: arm              # its clock (default: the chain's name)
 //       max_age: 0.2             # s, > 0
 //       translation / quaternion | rpy / covariance | sigmas / bounds / placeholder   # T_parent_root_link, as a
 //                                # static edge (default identity, exact); placeholder: a base registration to come
@@ -143,9 +157,25 @@ struct BodyErrorModelConfig {
   BodyFitType fit = BodyFitType::UnweightedSvd;
 };
 
+/// One `devices:` entry: a tracker, a second tracker, a robot's joint-state source, each with one clock
+/// (CONVENTIONS.md section 9). Graph time = device stamp + clock_offset; the time uncertainty of a sample is
+/// sigma_t^2 = clock_offset_sigma^2 + stamp_jitter^2 (the motion term of tracked_buffer.h).
+struct DeviceConfig {
+  std::string name;                 ///< [A-Za-z][A-Za-z0-9_]*
+  double clock_offset = 0.0;        ///< s, |offset| <= kMaxClockOffset
+  double clock_offset_sigma = 0.0;  ///< s, >= 0
+  double stamp_jitter = 0.0;        ///< s, >= 0
+};
+/// The largest clock offset a scene or a calibration may set (s): beyond it the clocks are not synchronised at all
+/// (another epoch), which an offset does not fix.
+constexpr double kMaxClockOffset = 10.0;
+/// The largest time uncertainty (s) a device may declare.
+constexpr double kMaxTimeSigma = 1.0;
+
 struct TrackedBodyConfig {
   std::string frame;   ///< body frame (child of the tracked edge T_parent_frame)
   std::string parent;  ///< tracker frame
+  std::string device;  ///< its device (`devices:`); default: the parent frame's name
   std::string topic;
   TrackerMessageType message_type = TrackerMessageType::PoseStamped;
   int index = -1;            ///< PoseArray: the body's position in the array (>= 0)
@@ -169,6 +199,8 @@ struct WatchConfig {
   double rate = 0.0;          ///< Hz; > 0 for Rate; with OnUpdate, > 0 means also publish at this rate
   /// OpenIGTLink device name of the watch's TRANSFORM (1..20 of [A-Za-z0-9_]); empty = the bridge's default.
   std::string igtl_name;
+  /// point is (u, v, 0) in pixels of the source frame, an image frame (its static edge has `image:`).
+  bool pixel = false;
 };
 
 /// Longest OpenIGTLink device name (the header's 20-byte field).
@@ -201,6 +233,8 @@ struct FrameConfig {
 struct SceneConfig {
   /// Every frame, in tree order (each parent before its children), with its resolved parent and kind.
   std::vector<FrameConfig> frames;
+  /// Every device: the declared ones, then one per name a body or chain uses that is not declared (offset 0).
+  std::vector<DeviceConfig> devices;
   std::vector<TrackedBodyConfig> tracked_bodies;
   std::vector<StaticEdge> static_edges;  ///< provenance.method "config"
   std::vector<WatchConfig> watches;
@@ -220,6 +254,9 @@ struct SceneConfig {
   const StaticEdge* findStaticEdge(const std::string& child) const;
   StaticEdge* findStaticEdge(const std::string& child);
   const WatchConfig* findWatch(const std::string& name) const;
+  const DeviceConfig* findDevice(const std::string& name) const;
+  /// The image geometry of an image frame (the child of a static edge with `image:`), or nullptr.
+  const ImageSpec* findImage(const std::string& frame) const;
 };
 
 /// Parses and validates a scene from YAML text. `source_name` names it in error messages; relative

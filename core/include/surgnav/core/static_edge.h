@@ -20,6 +20,22 @@ struct Provenance {
   std::string note;       ///< free text (optional)
 };
 
+/// The pixel geometry of an ultrasound image frame (the child of a static edge; CONVENTIONS.md section 9): pixel
+/// (u, v) is the point (sx u, sy v, 0) of the image frame (origin at pixel (0, 0), x along columns, y along rows,
+/// z out of plane).
+struct ImageSpec {
+  Eigen::Vector2d pixel_spacing = Eigen::Vector2d::Ones();        ///< (sx, sy), m/pixel, > 0
+  Eigen::Vector2d pixel_spacing_sigma = Eigen::Vector2d::Zero();  ///< standard deviations of sx, sy (m/pixel)
+  double elevation_sigma = 0.0;  ///< out-of-plane (beam thickness) standard deviation (m)
+  /// The point of pixel (u, v) in the image frame (m).
+  Vec3 point(double u, double v) const { return Vec3(pixel_spacing.x() * u, pixel_spacing.y() * v, 0.0); }
+  /// Its covariance from the spacing and the beam thickness (image frame, m^2): diag(u^2 sx_sigma^2,
+  /// v^2 sy_sigma^2, elevation_sigma^2).
+  Mat3 pointCovariance(double u, double v) const;
+};
+/// Throws InvalidInputError naming the field unless the spacing is finite and > 0 and the sigmas finite and >= 0.
+void checkImageSpec(const ImageSpec& image, const std::string& what);
+
 /// T_parent_child with its error model: the transform with its covariance and worst-case error sources
 /// (uncertain_transform.h), the explicit per-component bounds it was given (m, rad; message convention, section 4;
 /// none = bound_sigmas * sigma), and where it came from. covariance() is the message-convention covariance
@@ -33,6 +49,8 @@ struct StaticEdge {
   /// tree for its structure, never used in a chain (lookups through it are UNCALIBRATED).
   bool placeholder = false;
   Provenance provenance;
+  /// The child is an ultrasound image frame: its pixel geometry (pixels are a query unit on it).
+  std::optional<ImageSpec> image;
 
   StaticEdge() = default;
   /// The edge with T as given (its covariance and error sources are used as they are).
