@@ -41,6 +41,9 @@ string target_frame
 string source_frame
 # The watched point as configured, in source_frame (m).
 geometry_msgs/Point point_in_source
+# True when point_in_source is (u, v, 0) in pixels of source_frame, an ultrasound image frame (a watch with
+# pixel: true); its covariance then includes the pixel spacing and beam-thickness errors.
+bool pixel
 # The watched point expressed in target_frame (m): x = T_target_source * point_in_source.
 geometry_msgs/Point point
 # 3x3 covariance of `point`, row-major, target frame axes (m^2).

@@ -127,7 +127,7 @@ BodyErrorModel markerBodyErrorModel(const std::vector<Vec3>& markers, const std:
   if (fit == BodyFitType::UnweightedSvd) {
     const Mat6 Minv = symmetricInverse(M, "normal matrix sum A^T A", nullptr);
     m.covariance = Minv * S * Minv;
-    m.covariance = 0.5 * (m.covariance + m.covariance.transpose());
+    m.covariance = (0.5 * (m.covariance + m.covariance.transpose())).eval();  // eval: no aliasing
   }
   return m;
 }

@@ -35,7 +35,7 @@ const char* const kChecksumKey = "checksum:";
 std::mutex g_save_mutex;
 
 /// A double that reads back exactly.
-std::string fmt(double x) { return surgnav::fmt(x, 17); }
+std::string exact(double x) { return fmt(x, 17); }
 
 std::string quoted(const std::string& s) {
   YAML::Emitter e;
@@ -46,7 +46,7 @@ std::string quoted(const std::string& s) {
 template <typename It>
 std::string flowList(It begin, It end) {
   std::string out = "[";
-  for (It it = begin; it != end; ++it) out += (it == begin ? "" : ", ") + fmt(*it);
+  for (It it = begin; it != end; ++it) out += (it == begin ? "" : ", ") + exact(*it);
   return out + "]";
 }
 
@@ -82,6 +82,17 @@ bool isPreservedUtf8(const std::string& s) {
   return true;
 }
 
+void validateProvenance(const Provenance& p, const std::string& name, const YamlReader& in, const YAML::Node& at) {
+  const auto checkText = [&](const std::string& text, const char* field) {
+    if (!isPreservedUtf8(text)) in.fail(name, std::string(field) + " is not valid UTF-8 text", at);
+  };
+  checkText(p.date, "provenance date");
+  checkText(p.method, "provenance method");
+  checkText(p.note, "provenance note");
+  if (p.samples < 0) in.fail(name, "provenance samples must be >= 0", at);
+  if (!std::isfinite(p.residual) || p.residual < 0.0) in.fail(name, "provenance residual must be finite and >= 0 m", at);
+}
+
 void validateEntry(const StaticEdge& e, const std::string& where, const YamlReader& in,
                    const YAML::Node& at = YAML::Node()) {
   const std::string name = where.empty() ? entryName(e) : where;
@@ -95,12 +106,24 @@ void validateEntry(const StaticEdge& e, const std::string& where, const YamlRead
   };
   checkText(e.parent, "parent");
   checkText(e.child, "child");
-  checkText(e.provenance.date, "provenance date");
-  checkText(e.provenance.method, "provenance method");
-  checkText(e.provenance.note, "provenance note");
-  const auto& p = e.provenance;
-  if (p.samples < 0) in.fail(name, "provenance samples must be >= 0", at);
-  if (!std::isfinite(p.residual) || p.residual < 0.0) in.fail(name, "provenance residual must be finite and >= 0 m", at);
+  validateProvenance(e.provenance, name, in, at);
+  if (e.image) {
+    try {
+      checkImageSpec(*e.image, "image");
+    } catch (const InvalidInputError& ex) {
+      in.fail(name, ex.what(), at);
+    }
+  }
+}
+
+void validateDevice(const StoredDeviceClock& d, const YamlReader& in, const YAML::Node& at = YAML::Node()) {
+  const std::string name = "device '" + d.name + "'";
+  if (d.name.empty() || !isPreservedUtf8(d.name)) in.fail(name, "name must be non-empty UTF-8 text", at);
+  if (!(std::abs(d.clock_offset) <= 10.0)) in.fail(name, "clock_offset must be within +-10 s", at);
+  if (!(d.clock_offset_sigma >= 0.0 && d.clock_offset_sigma <= 1.0)) {
+    in.fail(name, "clock_offset_sigma must be in [0, 1] s", at);
+  }
+  validateProvenance(d.provenance, name, in, at);
 }
 
 }  // namespace
@@ -175,6 +198,22 @@ void CalibrationData::upsertRelation(const StoredRelation& relation) {
   relations.push_back(relation);
 }
 
+const StoredDeviceClock* CalibrationData::findDevice(const std::string& name) const {
+  for (const auto& d : devices)
+    if (d.name == name) return &d;
+  return nullptr;
+}
+
+void CalibrationData::upsertDevice(const StoredDeviceClock& clock) {
+  for (auto& d : devices) {
+    if (d.name == clock.name) {
+      d = clock;
+      return;
+    }
+  }
+  devices.push_back(clock);
+}
+
 bool CalibrationData::remove(const std::string& child) {
   for (auto it = entries.begin(); it != entries.end(); ++it) {
     if (it->child == child) {
@@ -188,6 +227,8 @@ bool CalibrationData::remove(const std::string& child) {
 namespace {
 
 // One edge in the file's layout (entries and relations share it), two-space list indentation.
+void writeProvenance(std::ostream& o, const Provenance& p, const std::string& indent);
+
 void writeEdge(std::ostringstream& o, const StaticEdge& e, const std::string* name) {
   const Eigen::Vector4d q = quaternionToXyzw(quaternionFromMatrix(e.rotation()));
   const Mat6 C = e.covariance();
@@ -202,12 +243,22 @@ void writeEdge(std::ostringstream& o, const StaticEdge& e, const std::string* na
     << "    rotation: " << flowList(q.data(), q.data() + 4) << "\n"
     << "    covariance: " << flowList(cov.begin(), cov.end()) << "\n";
   if (e.bounds) o << "    bounds: " << flowList(e.bounds->data(), e.bounds->data() + 6) << "\n";
-  o << "    provenance:\n"
-    << "      date: " << quoted(e.provenance.date) << "\n"
-    << "      method: " << quoted(e.provenance.method) << "\n"
-    << "      samples: " << e.provenance.samples << "\n"
-    << "      residual: " << fmt(e.provenance.residual) << "\n"
-    << "      note: " << quoted(e.provenance.note) << "\n";
+  if (e.image) {
+    o << "    image: {pixel_spacing: " << flowList(e.image->pixel_spacing.data(), e.image->pixel_spacing.data() + 2)
+      << ", pixel_spacing_sigma: "
+      << flowList(e.image->pixel_spacing_sigma.data(), e.image->pixel_spacing_sigma.data() + 2)
+      << ", elevation_sigma: " << exact(e.image->elevation_sigma) << "}\n";
+  }
+  writeProvenance(o, e.provenance, "    ");
+}
+
+void writeProvenance(std::ostream& o, const Provenance& p, const std::string& indent) {
+  o << indent << "provenance:\n"
+    << indent << "  date: " << quoted(p.date) << "\n"
+    << indent << "  method: " << quoted(p.method) << "\n"
+    << indent << "  samples: " << p.samples << "\n"
+    << indent << "  residual: " << exact(p.residual) << "\n"
+    << indent << "  note: " << quoted(p.note) << "\n";
 }
 
 }  // namespace
@@ -226,8 +277,15 @@ std::string serializeCalibration(const CalibrationData& data) {
       if (data.relations[j].name == data.relations[i].name)
         in.fail("relation '" + data.relations[i].name + "'", "duplicate relation name");
   }
-  // Version 1 unless there are relations (so files without consistency checks stay readable by older builds).
-  const int version = data.relations.empty() ? 1 : 2;
+  for (size_t i = 0; i < data.devices.size(); ++i) {
+    validateDevice(data.devices[i], in);
+    for (size_t j = 0; j < i; ++j)
+      if (data.devices[j].name == data.devices[i].name) in.fail("device '" + data.devices[i].name + "'", "duplicate device");
+  }
+  // The lowest version that holds the content (files without the newer content stay readable by older builds).
+  bool images = false;
+  for (const auto& e : data.entries) images = images || e.image.has_value();
+  const int version = !data.devices.empty() || images ? 3 : data.relations.empty() ? 1 : 2;
   std::ostringstream o;
   o << "# surgnav calibration file (written by surgnav; see core/include/surgnav/core/calibration_file.h).\n"
     << "# Static edges T_parent_child: translation m, rotation quaternion x y z w, covariance row-major over\n"
@@ -241,6 +299,15 @@ std::string serializeCalibration(const CalibrationData& data) {
   if (!data.relations.empty()) {
     o << "relations:\n";
     for (const auto& r : data.relations) writeEdge(o, r.relation, &r.name);
+  }
+  if (!data.devices.empty()) {
+    o << "devices:\n";
+    for (const auto& d : data.devices) {
+      o << "  - name: " << quoted(d.name) << "\n"
+        << "    clock_offset: " << exact(d.clock_offset) << "\n"
+        << "    clock_offset_sigma: " << exact(d.clock_offset_sigma) << "\n";
+      writeProvenance(o, d.provenance, "    ");
+    }
   }
   std::string body = o.str();
   char sum[16];
@@ -286,10 +353,13 @@ std::string verifiedBody(const std::string& text, const YamlReader& in) {
   return body;
 }
 
+Provenance parseProvenance(const YamlReader& in, const YAML::Node& p, const std::string& pw);
+
 // One entry or relation (same layout; a relation has a name). Returns the edge and its name for messages.
 std::pair<StaticEdge, std::string> parseEdge(const YamlReader& in, const YAML::Node& n, std::string what, bool named,
                                            std::string* name_out) {
-  std::vector<std::string> keys = {"parent", "child", "translation", "rotation", "covariance", "bounds", "provenance"};
+  std::vector<std::string> keys = {"parent",     "child",  "translation", "rotation",
+                                   "covariance", "bounds", "provenance",  "image"};
   std::vector<std::string> required = {"parent", "child", "translation", "rotation", "covariance", "provenance"};
   if (named) {
     keys.push_back("name");
@@ -322,17 +392,34 @@ std::pair<StaticEdge, std::string> parseEdge(const YamlReader& in, const YAML::N
   } catch (const InvalidInputError& ex) {
     in.fail(what, ex.what(), n);
   }
-  const YAML::Node p = n["provenance"];
-  const std::string pw = what + ": provenance";
-  in.checkKeys(p, pw, {"date", "method", "samples", "residual", "note"}, {"date", "method", "samples", "residual"});
-  e.provenance.date = in.string(p, "date", pw, true);
-  e.provenance.method = in.string(p, "method", pw, true);
-  e.provenance.samples = in.integer(p, "samples", pw, 0, std::numeric_limits<int64_t>::min() / 2,
-                                    std::numeric_limits<int64_t>::max() / 2);
-  e.provenance.residual = in.number(p, "residual", pw, 0.0);
-  e.provenance.note = in.string(p, "note", pw, false);
+  const YAML::Node img = n["image"];
+  if (img.IsDefined() && !img.IsNull()) {
+    const std::string iw = what + ": image";
+    in.checkKeys(img, iw, {"pixel_spacing", "pixel_spacing_sigma", "elevation_sigma"},
+                 {"pixel_spacing", "pixel_spacing_sigma", "elevation_sigma"});
+    ImageSpec spec;
+    const auto sp = in.numbers(img["pixel_spacing"], "pixel_spacing", iw, 2);
+    const auto ss = in.numbers(img["pixel_spacing_sigma"], "pixel_spacing_sigma", iw, 2);
+    spec.pixel_spacing = Eigen::Vector2d(sp[0], sp[1]);
+    spec.pixel_spacing_sigma = Eigen::Vector2d(ss[0], ss[1]);
+    spec.elevation_sigma = in.number(img, "elevation_sigma", iw, 0.0);
+    e.image = spec;
+  }
+  e.provenance = parseProvenance(in, n["provenance"], what + ": provenance");
   validateEntry(e, what, in, n);
   return std::make_pair(e, what);
+}
+
+Provenance parseProvenance(const YamlReader& in, const YAML::Node& p, const std::string& pw) {
+  in.checkKeys(p, pw, {"date", "method", "samples", "residual", "note"}, {"date", "method", "samples", "residual"});
+  Provenance out;
+  out.date = in.string(p, "date", pw, true);
+  out.method = in.string(p, "method", pw, true);
+  out.samples = in.integer(p, "samples", pw, 0, std::numeric_limits<int64_t>::min() / 2,
+                           std::numeric_limits<int64_t>::max() / 2);
+  out.residual = in.number(p, "residual", pw, 0.0);
+  out.note = in.string(p, "note", pw, false);
+  return out;
 }
 
 }  // namespace
@@ -342,7 +429,7 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
   const std::string body = verifiedBody(text, in);
   const YAML::Node root = in.load(body);
   if (!root.IsMap()) in.fail("", "not a calibration file (top level is not a map)");
-  in.checkKeys(root, "top level", {"format", "version", "saved", "entries", "relations"},
+  in.checkKeys(root, "top level", {"format", "version", "saved", "entries", "relations", "devices"},
                {"format", "version", "entries"});
   if (in.string(root, "format", "top level", true) != kFormatName)
     in.fail("", "format is '" + root["format"].Scalar() + "', expected '" + kFormatName + "'", root["format"]);
@@ -372,6 +459,28 @@ CalibrationData parseCalibration(const std::string& text, const std::string& nam
       if (data.findRelation(r.name)) in.fail(what, "duplicate relation name", relations[i]);
       r.relation = std::move(e);
       data.relations.push_back(std::move(r));
+    }
+  }
+  for (const StaticEdge& e : data.entries) {
+    if (e.image && data.version < 3) in.fail("entry '" + e.parent + " -> " + e.child + "'", "'image' needs version 3");
+  }
+  const YAML::Node devices = root["devices"];
+  if (devices.IsDefined() && !devices.IsNull()) {
+    if (data.version < 3) in.fail("", "'devices' needs version 3", devices);
+    if (!devices.IsSequence()) in.fail("", "'devices' must be a list", devices);
+    for (size_t i = 0; i < devices.size(); ++i) {
+      const std::string what = "device #" + std::to_string(i + 1);
+      const YAML::Node& n = devices[i];
+      in.checkKeys(n, what, {"name", "clock_offset", "clock_offset_sigma", "provenance"},
+                   {"name", "clock_offset", "clock_offset_sigma", "provenance"});
+      StoredDeviceClock d;
+      d.name = in.string(n, "name", what, true);
+      d.clock_offset = in.number(n, "clock_offset", what, 0.0);
+      d.clock_offset_sigma = in.number(n, "clock_offset_sigma", what, 0.0);
+      d.provenance = parseProvenance(in, n["provenance"], what + ": provenance");
+      validateDevice(d, in, n);
+      if (data.findDevice(d.name)) in.fail(what, "duplicate device '" + d.name + "'", n);
+      data.devices.push_back(std::move(d));
     }
   }
   return data;

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/format.h"
 #include "surgnav/core/frame_name.h"
 #include "surgnav/core/tree_rules.h"
 #include "surgnav/core/rotation.h"
@@ -215,44 +216,66 @@ void CalibrationStore::announceLocked() {
 
 void CalibrationStore::auditLocked(const std::string& service, const std::string& caller, const StaticEdge* old_edge,
                                    const StaticEdge* new_edge, bool store, bool accepted, const std::string& message) {
+  auditLineLocked(service, caller, new_edge ? jsonString(new_edge->parent + " -> " + new_edge->child) : "null",
+                  jsonEdge(old_edge), jsonEdge(new_edge), store, accepted, message);
+}
+
+void CalibrationStore::auditLineLocked(const std::string& service, const std::string& caller, const std::string& what,
+                                       const std::string& old_json, const std::string& new_json, bool store,
+                                       bool accepted, const std::string& message) {
   if (path_.empty()) return;
   const std::string line = "{\"time\": " + jsonString(isoTimestampUtc()) + ", \"caller\": " + jsonString(caller) +
-                           ", \"service\": " + jsonString(service) +
-                           ", \"edge\": " + (new_edge ? jsonString(new_edge->parent + " -> " + new_edge->child) : "null") +
-                           ", \"old\": " + jsonEdge(old_edge) + ", \"new\": " + jsonEdge(new_edge) +
-                           ", \"store\": " + (store ? "true" : "false") + ", \"result\": " +
+                           ", \"service\": " + jsonString(service) + ", \"edge\": " + what + ", \"old\": " + old_json +
+                           ", \"new\": " + new_json + ", \"store\": " + (store ? "true" : "false") + ", \"result\": " +
                            jsonString(accepted ? "accepted" : "refused") + ", \"message\": " + jsonString(message) + "}";
   std::string error;
   if (!appendLine(auditPath(), line, error)) ++audit_errors_;
 }
 
-WriteResult CalibrationStore::write(const WriteRequest& request) {
+WriteResult CalibrationStore::write(const WriteRequest& request) { return writeAll({request}); }
+
+WriteResult CalibrationStore::writeAll(const std::vector<WriteRequest>& requests) {
   std::lock_guard<std::mutex> lock(mutex_);
   WriteResult result;
-  const StaticEdge& edge = request.edge;
-  const std::optional<StaticEdge> old = liveEdgeLocked(edge.child);
+  if (requests.empty()) {
+    result.message = "nothing to write";
+    return result;
+  }
+  const bool store = requests.front().store;
+  std::vector<std::optional<StaticEdge>> old;
+  for (const WriteRequest& r : requests) old.push_back(liveEdgeLocked(r.edge.child));
   const std::uint64_t audit_errors_before = audit_errors_;
   auto finish = [&](bool accepted, const std::string& message) {
     result.accepted = accepted;
     result.message = message;
-    auditLocked(request.service, request.caller, old ? &*old : nullptr, &edge, request.store, accepted, message);
+    for (std::size_t k = 0; k < requests.size(); ++k) {
+      auditLocked(requests[k].service, requests[k].caller, old[k] ? &*old[k] : nullptr, &requests[k].edge,
+                  requests[k].store, accepted, message);
+    }
     if (audit_errors_ != audit_errors_before) {
       result.message += "; WARNING: the audit line could not be written to '" + auditPath() + "'";
     }
     return result;
   };
-  try {
-    validateLocked(edge, request.store, true);
-  } catch (const Error& e) {
-    return finish(false, e.what());
+  std::string names;
+  for (const WriteRequest& r : requests) {
+    if (r.store != store) return finish(false, "a write of several edges stores all or none of them");
+    names += (names.empty() ? "" : " and ") + ("edge " + r.edge.name());
+    try {
+      validateLocked(r.edge, r.store, true);
+    } catch (const Error& e) {
+      return finish(false, e.what());
+    }
   }
   CalibrationData before = data_;
   std::string note;
-  if (request.store) {
+  if (store) {
     CalibrationData candidate = data_;
-    StaticEdge stored = edge;
-    stored.placeholder = false;
-    candidate.upsert(stored);
+    for (const WriteRequest& r : requests) {
+      StaticEdge stored = r.edge;
+      stored.placeholder = false;
+      candidate.upsert(stored);
+    }
     try {
       const CalibrationSaveResult saved = saver_(path_, candidate);
       note = "; saved " + std::to_string(candidate.entries.size()) + " calibration(s) to '" + path_ + "'";
@@ -260,33 +283,48 @@ WriteResult CalibrationStore::write(const WriteRequest& request) {
         note += " (the previous file was corrupt and was moved to '" + saved.corrupt_path + "')";
       }
     } catch (const std::exception& e) {
-      return finish(false, "edge " + edge.name() + " NOT applied: the calibration file could not be saved (" +
-                               e.what() + "); nothing changed");
+      return finish(false, names + " NOT applied: the calibration file could not be saved (" + e.what() +
+                               "); nothing changed");
     }
     data_ = std::move(candidate);
-    for (auto it = skipped_.begin(); it != skipped_.end();) it = it->edge.child == edge.child ? skipped_.erase(it) : it + 1;
+    for (const WriteRequest& r : requests) {
+      for (auto it = skipped_.begin(); it != skipped_.end();) it = it->edge.child == r.edge.child ? skipped_.erase(it) : it + 1;
+    }
   }
+  std::size_t applied = 0;
   try {
-    applyLocked(edge);
+    for (; applied < requests.size(); ++applied) applyLocked(requests[applied].edge);
   } catch (const std::exception& e) {
+    // All or nothing: the edges applied so far go back, and the file.
     std::string restore;
-    if (request.store) {
+    for (std::size_t k = applied; k-- > 0;) {
+      try {
+        if (old[k]) applyLocked(*old[k]);
+      } catch (const std::exception& e2) {
+        restore += "; restoring " + requests[k].edge.name() + " failed: " + e2.what();
+      }
+    }
+    if (store) {
       try {
         saver_(path_, before);
         data_ = before;
       } catch (const std::exception& e2) {
-        restore = "; restoring the previous calibration file failed too: " + std::string(e2.what());
+        restore += "; restoring the previous calibration file failed too: " + std::string(e2.what());
       }
     }
-    return finish(false, "edge " + edge.name() + " refused by the frame graph: " + e.what() + restore);
+    return finish(false, "edge " + requests[applied].edge.name() + " refused by the frame graph: " + e.what() + restore);
   }
-  persisted_[edge.child] = request.store;
-  if (request.store) durable_.insert(edge.child);
-  result.created = !old.has_value();
-  result.persisted = request.store;
+  bool any_old = false;
+  for (std::size_t k = 0; k < requests.size(); ++k) {
+    persisted_[requests[k].edge.child] = store;
+    if (store) durable_.insert(requests[k].edge.child);
+    any_old = any_old || old[k].has_value();
+  }
+  result.created = !any_old;
+  result.persisted = store;
   announceLocked();
-  return finish(true, "edge " + edge.name() + " " + (old ? "replaced" : "created") +
-                          (request.store ? note : " (not persisted: lost when the node restarts)"));
+  return finish(true, names + " " + (requests.size() == 1 ? (any_old ? "replaced" : "created") : "written") +
+                          (store ? note : " (not persisted: lost when the node restarts)"));
 }
 
 WriteResult CalibrationStore::writeRelation(const std::string& caller, const StoredRelation& relation,
@@ -320,6 +358,53 @@ WriteResult CalibrationStore::writeRelation(const std::string& caller, const Sto
   result.created = !old;
   result.persisted = true;
   return finish(true, what + (old ? " replaced" : " captured") + "; saved to '" + path_ + "'");
+}
+
+namespace {
+std::string jsonClock(const StoredDeviceClock* d) {
+  if (!d) return "null";
+  return "{\"device\": " + jsonString(d->name) + ", \"clock_offset\": " + jsonNumbers(&d->clock_offset, 1) +
+         ", \"clock_offset_sigma\": " + jsonNumbers(&d->clock_offset_sigma, 1) + ", \"method\": " +
+         jsonString(d->provenance.method) + ", \"date\": " + jsonString(d->provenance.date) + "}";
+}
+}  // namespace
+
+WriteResult CalibrationStore::writeDeviceClock(const std::string& caller, const StoredDeviceClock& clock,
+                                               const std::vector<std::string>& known_devices) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  WriteResult result;
+  const StoredDeviceClock* previous = data_.findDevice(clock.name);
+  const std::optional<StoredDeviceClock> old = previous ? std::optional<StoredDeviceClock>(*previous) : std::nullopt;
+  auto finish = [&](bool accepted, const std::string& message) {
+    result.accepted = accepted;
+    result.message = message;
+    auditLineLocked("calibrate_time_offset", caller, jsonString("device " + clock.name), jsonClock(old ? &*old : nullptr),
+                    jsonClock(&clock), true, accepted, message);
+    return result;
+  };
+  const std::string what = "clock of device '" + clock.name + "'";
+  if (std::find(known_devices.begin(), known_devices.end(), clock.name) == known_devices.end()) {
+    return finish(false, what + ": no device of that name in the scene");
+  }
+  if (locked_) return finish(false, what + ": refused, the node is locked (write-protected)");
+  if (path_.empty()) return finish(false, what + ": no calibration file is configured: nothing can be persisted");
+  CalibrationData candidate = data_;
+  candidate.upsertDevice(clock);
+  try {
+    saver_(path_, candidate);
+  } catch (const std::exception& e) {
+    return finish(false, what + " NOT stored: the calibration file could not be saved (" + e.what() + ")");
+  }
+  data_ = std::move(candidate);
+  result.created = !old;
+  result.persisted = true;
+  return finish(true, what + " " + (old ? "replaced" : "stored") + " (offset " + fmt(clock.clock_offset * 1e3) +
+                          " ms, sigma " + fmt(clock.clock_offset_sigma * 1e3) + " ms); saved to '" + path_ + "'");
+}
+
+std::vector<StoredDeviceClock> CalibrationStore::deviceClocks() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return data_.devices;
 }
 
 std::vector<StoredRelation> CalibrationStore::relations() const {

@@ -112,13 +112,13 @@ UncertainTransform fuseImpl(const UncertainTransform& T1, const UncertainTransfo
   const Mat6 K = A * pseudoInverse(s);
   const Vec6 correction = K * innovation;
   Mat6 C = C1 - K * A.transpose();
-  C = 0.5 * (C + C.transpose());
+  C = (0.5 * (C + C.transpose())).eval();  // eval: no aliasing
   // Roundoff can leave eigenvalues slightly below zero (exact directions): clip them.
   const Eigen::SelfAdjointEigenSolver<Mat6> eig(C);
   if (eig.eigenvalues().minCoeff() < 0.0) {
     const Vec6 clipped = eig.eigenvalues().cwiseMax(0.0);
     C = eig.eigenvectors() * clipped.asDiagonal() * eig.eigenvectors().transpose();
-    C = 0.5 * (C + C.transpose());
+    C = (0.5 * (C + C.transpose())).eval();  // eval: no aliasing
   }
   const Mat3 R = orthonormalizeSvd(expSO3(correction.tail<3>()) * T1.rotation());
   const Vec3 t = T1.translation() + correction.head<3>();

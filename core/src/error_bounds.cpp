@@ -175,6 +175,25 @@ double chi2inv(double confidence, int dof) {
   return last_quantile;
 }
 
+double chi2invAnyDof(double confidence, int dof) {
+  if (dof <= kChi2MaxDof) return chi2inv(confidence, dof);
+  if (!(confidence > 0.0 && confidence < 1.0)) {
+    std::ostringstream s;
+    s << "confidence must be in (0, 1), got " << confidence;
+    throw InvalidInputError(s.str());
+  }
+  // The normal quantile z: 0.5 erfc(-z / sqrt 2) = confidence, by bisection (erfc is monotone).
+  double lo = -40.0, hi = 40.0;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (0.5 * std::erfc(-mid / std::sqrt(2.0)) < confidence ? lo : hi) = mid;
+  }
+  const double z = 0.5 * (lo + hi);
+  const double k = 2.0 / (9.0 * dof);
+  const double c = 1.0 - k + z * std::sqrt(k);
+  return dof * c * c * c;
+}
+
 double rmsError(const Mat3& Sigma) { return std::sqrt(std::max(Sigma.trace(), 0.0)); }
 
 namespace {
@@ -304,6 +323,17 @@ PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, con
   }
   r.position = errorFigures(r.point.covariance, r.point.worst_case_axes, confidence);
   r.orientation = errorFigures(orientation_cov, orientation_axes, confidence);
+  return r;
+}
+
+PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, const Vec3& q_source, const Mat3& Sigma_q,
+                                  double bound_sigmas, double confidence) {
+  checkCovariance(Sigma_q, "point covariance");
+  PointErrorReport r = pointErrorReport(T_target_source, q_source, confidence);
+  const Mat3& R = T_target_source.rotation();
+  r.point.covariance += R * Sigma_q * R.transpose();
+  r.point.worst_case_axes += R.cwiseAbs() * (bound_sigmas * Sigma_q.diagonal().cwiseMax(0.0).cwiseSqrt());
+  r.position = errorFigures(r.point.covariance, r.point.worst_case_axes, confidence);
   return r;
 }
 

@@ -9,6 +9,7 @@
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/frame_name.h"
+#include "surgnav/core/motion.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/tree_rules.h"
 
@@ -312,7 +313,7 @@ InsertResult FrameGraph::admitStamp(Stamp stamp) {
 }
 
 InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample& sample, bool check_covariance,
-                                      bool validated) {
+                                      bool validated, double time_sigma) {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId c = findFrameLocked(body);
   if (c == kNoFrame) throw UnknownFrameError("tracked sample for unknown frame '" + body + "'");
@@ -332,6 +333,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample& sa
       }
       b.rememberCheckedCovariance(sample.covariance);
     }
+    sample.noise = sample.covariance.diagonal();
   }
   if (admitStamp(sample.stamp) == InsertResult::RejectedFuture) {
     if (!sample.valid) {
@@ -341,7 +343,7 @@ InsertResult FrameGraph::insertSample(const std::string& body, TrackedSample& sa
       return InsertResult::RejectedFuture;
     }
   }
-  const InsertResult r = b.insert(sample);
+  const InsertResult r = b.insert(sample, time_sigma);
   if (r != InsertResult::DroppedOutOfOrder) bumpVersion();
   return r;
 }
@@ -398,10 +400,10 @@ InsertResult FrameGraph::addTrackedSample(const std::string& body, Stamp stamp, 
 }
 
 InsertResult FrameGraph::addCheckedSample(const std::string& body, TrackedSample& sample, bool covariance_given,
-                                          bool covariance_validated) {
+                                          bool covariance_validated, double time_sigma) {
   checkStamp(sample.stamp, body);
   sample.valid = true;
-  return insertSample(body, sample, covariance_given, covariance_validated);
+  return insertSample(body, sample, covariance_given, covariance_validated, time_sigma);
 }
 
 InsertResult FrameGraph::markMissing(const std::string& body, Stamp stamp) {
@@ -410,6 +412,23 @@ InsertResult FrameGraph::markMissing(const std::string& body, Stamp stamp) {
   s.stamp = stamp;
   s.valid = false;
   return insertSample(body, s, false);
+}
+
+VelocityEstimate FrameGraph::trackedVelocity(const std::string& body) const {
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId c = findFrameLocked(body);
+  if (c == kNoFrame || !frames_[c]->tracked) throw UnknownFrameError("no tracked body '" + body + "'");
+  return frames_[c]->tracked->buffer().velocity();
+}
+
+void FrameGraph::shiftTracked(const std::string& body, double seconds) {
+  {
+    std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+    const FrameId c = findFrameLocked(body);
+    if (c == kNoFrame || !frames_[c]->tracked) throw UnknownFrameError("no tracked body '" + body + "'");
+    frames_[c]->tracked->buffer().shift(seconds);
+  }
+  bumpVersion();
 }
 
 std::uint64_t FrameGraph::repeatedStamps() const {

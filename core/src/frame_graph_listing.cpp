@@ -78,6 +78,15 @@ std::string FrameGraph::parentOf(const std::string& frame) const {
   return frames_[id]->parent == kNoFrame ? std::string() : frames_[frames_[id]->parent]->name;
 }
 
+std::optional<ImageSpec> FrameGraph::imageSpec(const std::string& frame) const {
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  const FrameId id = findFrameLocked(frame);
+  if (id == kNoFrame) return std::nullopt;
+  const EdgeKind kind = frames_[id]->kind();
+  if (kind != EdgeKind::Static && kind != EdgeKind::Placeholder) return std::nullopt;
+  return frames_[id]->staticEdge().image;
+}
+
 std::vector<TrackedSample> FrameGraph::trackedSamples(const std::string& body) const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   const FrameId id = findFrameLocked(body);

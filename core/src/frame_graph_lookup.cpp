@@ -50,6 +50,7 @@ void resetResult(LookupResult& out, Stamp time) {
   out.status = LookupStatus::Ok;
   out.stamp = Stamp();
   out.max_interpolated_rotation = 0.0;
+  out.sample_distance = 0.0;
   out.warning.clear();
   out.offending_child = out.offending_parent = kNoFrame;
   out.age = out.max_age = 0.0;
@@ -134,10 +135,11 @@ bool FrameGraph::evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, S
 }
 
 void FrameGraph::tryLookup(const std::string& target, const std::string& source, Stamp time,
-                           const Vec3& point_source, double confidence, LookupResult& out) const noexcept {
+                           const Vec3& point_source, double confidence, LookupResult& out,
+                           const Mat3* point_covariance) const noexcept {
   try {
     for (int attempt = 0; attempt < kLookupAttempts; ++attempt) {
-      if (lookupOnce(target, source, time, point_source, confidence, out)) return;
+      if (lookupOnce(target, source, time, point_source, confidence, out, point_covariance)) return;
     }
     out.status = LookupStatus::Extrapolation;
     out.stamp = now();
@@ -158,7 +160,8 @@ void FrameGraph::tryLookup(const std::string& target, const std::string& source,
 // returns early on the first failure, which reads best in order. Returns false only when a latest query must
 // be redone (the data moved under it).
 bool FrameGraph::lookupOnce(const std::string& target, const std::string& source, Stamp time,
-                            const Vec3& point_source, double confidence, LookupResult& out) const {
+                            const Vec3& point_source, double confidence, LookupResult& out,
+                            const Mat3* point_covariance) const {
   resetResult(out, time);
   // A failure before the walk has no path.
   if (target.empty() || source.empty() || !time.valid() || !point_source.allFinite()) clearPath(out);
@@ -182,7 +185,8 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   // computing and bumped after every mutation, so a result is tagged with a version no newer than its data.
   Scratch& sc = scratch();
   const std::uint64_t version = version_.load(std::memory_order_acquire);
-  if (config_.memoize_lookups && sc.memo_graph == serial_ && sc.memo_version == version && sc.memo_time == time &&
+  const bool memoize = config_.memoize_lookups && !point_covariance;  // the memo keys no point covariance
+  if (memoize && sc.memo_graph == serial_ && sc.memo_version == version && sc.memo_time == time &&
       sc.memo_confidence == confidence && sc.memo_point == point_source && sc.memo_source == source &&
       sc.memo_target == target) {
     out = sc.memo_result;
@@ -278,6 +282,14 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
     return true;
   };
   if (!chain(us, i, T_common_source) || !chain(ut, j, T_common_target)) return !moved;
+  if (!latest) {
+    for (const auto& [up, n] : halves) {
+      for (std::size_t k = 0; k < n; ++k) {
+        const Frame& f = *frames_[(*up)[k]];
+        if (f.buffered()) out.sample_distance = std::max(out.sample_distance, f.edge->nearestSampleDistance(t_query));
+      }
+    }
+  }
   if (j == 0) {
     out.T_target_source = std::move(T_common_source);
   } else if (i == 0) {
@@ -287,13 +299,15 @@ bool FrameGraph::lookupOnce(const std::string& target, const std::string& source
   }
   lock.unlock();
   out.stamp = t_query;
-  out.point = pointErrorReport(out.T_target_source, point_source, confidence);
+  out.point = point_covariance ? pointErrorReport(out.T_target_source, point_source, *point_covariance,
+                                                  config_.bound_sigmas, confidence)
+                               : pointErrorReport(out.T_target_source, point_source, confidence);
   if (!finiteReport(out)) {
     return failLookup(out, LookupStatus::NonFinite,
                       "lookup '" + target + "' <- '" + source + "': the propagated covariance or a figure is not "
                       "finite (a covariance on the chain is too large); refusing to report it");
   }
-  if (config_.memoize_lookups) {
+  if (memoize) {
     sc.memo_graph = serial_;
     sc.memo_version = version;
     sc.memo_target = target;

@@ -451,7 +451,7 @@ HandEyeResult calibrateHandEye(const HandEyeProblem& p) {
                                  " (the poses do not determine X and Y)");
     }
     f.P = f.L.normal.ldlt().solve(Mat12::Identity());
-    f.P = 0.5 * (f.P + f.P.transpose());
+    f.P = (0.5 * (f.P + f.P.transpose())).eval();  // eval: no aliasing
     return f;
   };
 
@@ -538,7 +538,7 @@ HandEyeResult calibrateHandEye(const HandEyeProblem& p) {
   // lazyProduct: coefficient-based 12x12 products (no GEMM blocking for matrices this small).
   const Mat12 QP = model.Q(C).lazyProduct(f.P);
   Mat12 cov = f.P.lazyProduct(QP);
-  cov = 0.5 * (cov + cov.transpose());
+  cov = (0.5 * (cov + cov.transpose())).eval();  // eval: no aliasing
   if (!cov.allFinite() || !C.allFinite()) {
     throw DegenerateInputError("hand-eye: the covariance is not finite (condition " + fmt(f.condition) + ")");
   }
@@ -548,7 +548,7 @@ HandEyeResult calibrateHandEye(const HandEyeProblem& p) {
   Pm.bottomRightCorner<6, 6>() = messageFromInternalJacobian(f.Y.R);
   const Mat12 covPt = cov.lazyProduct(Pm.transpose());
   res.joint_covariance = Pm.lazyProduct(covPt);
-  res.joint_covariance = 0.5 * (res.joint_covariance + res.joint_covariance.transpose());
+  res.joint_covariance = (0.5 * (res.joint_covariance + res.joint_covariance.transpose())).eval();  // eval: no aliasing
   try {
     res.hand_to_target = UncertainTransform::fromMessage(f.X.R, f.X.t, res.joint_covariance.topLeftCorner<6, 6>());
     res.base_to_sensor =

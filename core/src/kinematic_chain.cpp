@@ -249,13 +249,15 @@ void KinematicChain::rebuildErrors(std::size_t i) {
       j.R_parent_joint, j.t_parent_joint, Mat6(e.sigma_origin.cwiseAbs2().asDiagonal()), e.bound_origin,
       bound_sigmas_);
   const double bound = e.bound_position.value_or(bound_sigmas_ * e.sigma_position);
-  if (!j.movable() || (e.sigma_position == 0.0 && bound == 0.0)) {
-    E_reading_[i] = UncertainTransform();
-    return;
-  }
+  E_reading_[i] = j.movable() ? readingError(i, e.sigma_position * e.sigma_position, bound) : UncertainTransform();
+}
+
+UncertainTransform KinematicChain::readingError(std::size_t i, double variance, double bound) const {
+  const ChainJoint& j = joints_[i];
+  if (variance == 0.0 && bound == 0.0) return UncertainTransform();
   // M(q + dq) = M(q) * E(dq): E = [Rot(a, dq), 0] (eta = [a dq; 0]) or [I, a dq] (eta = [0; a dq]).
   const bool rotary = j.type != JointType::kPrismatic;
-  const Mat3 aaT = e.sigma_position * e.sigma_position * j.axis * j.axis.transpose();
+  const Mat3 aaT = variance * j.axis * j.axis.transpose();
   Mat6 cov_internal = Mat6::Zero();
   if (rotary) {
     cov_internal.topLeftCorner<3, 3>() = aaT;
@@ -269,8 +271,7 @@ void KinematicChain::rebuildErrors(std::size_t i) {
   source.bound[rotary ? 3 : 0] = bound;  // drx (about a) or dx (along a) of the source's m
   ErrorSourceList sources;
   sources.push_back(source);
-  E_reading_[i] = UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), cov_internal,
-                                                              std::move(sources));
+  return UncertainTransform::fromInternalWithSources(Mat3::Identity(), Vec3::Zero(), cov_internal, std::move(sources));
 }
 
 Eigen::VectorXd KinematicChain::positionsFromSample(const std::vector<std::string>& names,
@@ -357,6 +358,18 @@ UncertainTransform KinematicChain::jointEdge(std::size_t index, double q) const 
     throw InvalidInputError("joint '" + joints_[index].name + "' position is not finite (" + std::to_string(q) + ")");
   }
   return edge(index, q);
+}
+
+UncertainTransform KinematicChain::jointEdge(std::size_t index, double q, double extra_variance) const {
+  if (!(extra_variance > 0.0) || !joints_[index].movable()) return jointEdge(index, q);
+  (void)jointEdge(index, q);  // the checks
+  const JointErrorModel& e = joints_[index].error;
+  const double sigma2 = e.sigma_position * e.sigma_position;
+  const double bound = e.bound_position.value_or(bound_sigmas_ * e.sigma_position) + bound_sigmas_ * std::sqrt(extra_variance);
+  Mat3 R;
+  Vec3 t;
+  jointMotion(index, q, &R, &t);
+  return T_parent_joint_[index] * (UncertainTransform(R, t) * readingError(index, sigma2 + extra_variance, bound));
 }
 
 UncertainTransform KinematicChain::edge(std::size_t index, double q) const {

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "surgnav/core/errors.h"
+#include "surgnav/core/motion.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/scene_config.h"
 #include "surgnav/core/yaml_reader.h"
@@ -118,7 +119,8 @@ JointStateOutcome KinematicChainEdges::reject(const std::string& why, std::strin
 }
 
 JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, const std::vector<std::string>& names,
-                                              const std::vector<double>& positions, std::string* problem) {
+                                              const std::vector<double>& positions, std::string* problem,
+                                              double time_sigma) {
   received_.fetch_add(1, std::memory_order_relaxed);
   const std::string what = "joint state of chain '" + config_.name + "'";
   if (!stamp.valid() || stamp <= Stamp()) return reject(what + ": stamp " + toString(stamp) + " (a reading needs a time)", problem);
@@ -133,6 +135,7 @@ JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, co
     const Eigen::VectorXd q = config_.chain->positionsFromSample(names, positions);
     r.q.assign(q.data(), q.data() + q.size());
     r.valid = true;
+    if (time_sigma > 0.0) r.time_variance = motionVariance(r, time_sigma);
   } catch (const InvalidInputError& e) {
     // A joint absent or NaN: the chain is MISSING from this stamp until a complete reading.
     lost_.fetch_add(1, std::memory_order_relaxed);
@@ -155,6 +158,42 @@ JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, co
   return JointStateOutcome::Accepted;
 }
 
+std::vector<double> KinematicChainEdges::motionVariance(const Reading& r, double time_sigma) const {
+  // The newest valid readings within the velocity window, then this one (motion.h's rule, per joint).
+  Reading recent[kVelocitySamples];
+  const std::size_t n = buffer_.tail(kVelocitySamples - 1, recent);
+  std::size_t first = n;
+  while (first > 0 && recent[first - 1].valid && r.stamp - recent[first - 1].stamp <= kVelocityWindow) --first;
+  const KinematicChain& chain = *config_.chain;
+  std::vector<double> out(r.q.size(), 0.0);
+  const std::size_t m = n - first + 1;
+  for (std::size_t k = 0; k < r.q.size(); ++k) {
+    double qdot = 0.0, var_qdot = kAngularSpeedPrior * kAngularSpeedPrior;
+    if (m >= 2) {
+      double t_mean = 0.0, q_mean = 0.0;
+      for (std::size_t i = first; i < n; ++i) {
+        t_mean += recent[i].stamp - r.stamp;
+        q_mean += recent[i].q[k];
+      }
+      q_mean = (q_mean + r.q[k]) / static_cast<double>(m);
+      t_mean /= static_cast<double>(m);
+      double s_tt = t_mean * t_mean, s_tq = -t_mean * (r.q[k] - q_mean);
+      for (std::size_t i = first; i < n; ++i) {
+        const double d = (recent[i].stamp - r.stamp) - t_mean;
+        s_tt += d * d;
+        s_tq += d * (recent[i].q[k] - q_mean);
+      }
+      if (s_tt > 0.0) {
+        qdot = s_tq / s_tt;
+        const double sigma = chain.joints()[chain.movableJointIndex(k)].error.sigma_position;
+        var_qdot = sigma * sigma / s_tt;
+      }
+    }
+    out[k] = time_sigma * time_sigma * (qdot * qdot + var_qdot);
+  }
+  return out;
+}
+
 BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, bool latest, Stamp now,
                                                 UncertainTransform& T, BufferFailure& fail) const {
   const KinematicChain& chain = *config_.chain;
@@ -168,7 +207,10 @@ BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, b
   return buffer_.evaluateAt(time, latest, now, fail, [&](const Reading& r0, const Reading& r1, double w) {
     double dq = r1.q[k] - r0.q[k];
     if (continuous) dq = std::remainder(dq, 2.0 * M_PI);  // the shorter way round
-    T = chain.jointEdge(index, r0.q[k] + w * dq);
+    const double extra = r0.time_variance.empty() || r1.time_variance.empty()
+                             ? 0.0
+                             : (1.0 - w) * r0.time_variance[k] + w * r1.time_variance[k];
+    T = chain.jointEdge(index, r0.q[k] + w * dq, extra);
   });
 }
 

@@ -6,6 +6,7 @@
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/scene_graph.h"
+#include "session_checks.h"
 
 namespace surgnav {
 
@@ -18,10 +19,19 @@ NavigationSession::NavigationSession(SceneConfig scene, std::string calibration_
     for (const std::string& link : chain->chain().linkNames()) frames.push_back(graph_->frameId(link));
     chain_frames_.push_back(std::move(frames));
   }
-  for (const TrackedBodyConfig& config : scene_.tracked_bodies) {
+  for (const DeviceConfig& d : scene_.devices) devices_.push_back(std::make_unique<Device>(d));
+  for (std::size_t i = 0; i < scene_.tracked_bodies.size(); ++i) {
+    const TrackedBodyConfig& config = scene_.tracked_bodies[i];
     bodies_.push_back(std::make_unique<TrackedBody>(config));
     body_frames_.push_back(graph_->frameId(config.frame));
+    body_device_.push_back(findDevice(config.device));  // the scene validation made every named device exist
+    body_device_.back()->bodies.push_back(i);
   }
+  for (std::size_t i = 0; i < scene_.kinematic_chains.size(); ++i) {
+    chain_device_.push_back(findDevice(scene_.kinematic_chains[i].device));
+    chain_device_.back()->chains.push_back(i);
+  }
+  recording_ = std::make_unique<Recording>();
   store_ = std::make_unique<CalibrationStore>(*graph_, scene_, calibration_path_, std::move(saver));
   store_->setChangeCallback([this](const std::vector<StaticEdge>& edges) { listener_.staticEdgesChanged(edges); });
   monitor_ = std::make_unique<ConsistencyMonitor>(scene_.consistency_checks);
@@ -46,6 +56,17 @@ void NavigationSession::start() {
   } else {
     for (const std::string& line : store_->load()) {
       listener_.log(line.rfind("SKIPPED", 0) == 0 ? LogLevel::Error : LogLevel::Info, line);
+    }
+    for (const StoredDeviceClock& c : store_->deviceClocks()) {
+      Device* d = findDevice(c.name);
+      if (!d) {
+        listener_.log(LogLevel::Warn, "stored clock of device '" + c.name + "' has no device in the scene: unused");
+        continue;
+      }
+      d->setOffset(c.clock_offset, c.clock_offset_sigma);
+      listener_.log(LogLevel::Info, "device '" + c.name + "': clock offset " + std::to_string(c.clock_offset * 1e3) +
+                                        " ms (sigma " + std::to_string(c.clock_offset_sigma * 1e3) +
+                                        " ms) from the calibration of " + c.provenance.date);
     }
     for (const StoredRelation& r : store_->relations()) {
       if (monitor_->find(r.name) == monitor_->size()) {
@@ -96,11 +117,16 @@ void NavigationSession::followClock(Stamp now) {
 SampleOutcome NavigationSession::ingest(std::size_t index, const TrackerMessage& message) {
   followClock(message.receive_time);  // a restarting bag is noticed at its first message, not at the next tick
   TrackedBody& body = *bodies_[index];
+  const Device& device = *body_device_[index];
+  // The device's clock, once: every rule and result from here on is in graph time.
+  TrackerMessage m = message;
+  m.stamp = device.toGraphTime(message.stamp);
   RigidPose T;
-  const SampleOutcome outcome = body.ingest(*graph_, message, &T);
+  const SampleOutcome outcome = body.ingest(*graph_, m, &T, device.timeSigma());
   if (outcome == SampleOutcome::Accepted) {
     pivot_.add(body.config().frame, T);
-    listener_.bodySample(index, body.config(), message.stamp, T);
+    record(index, m.stamp, T);
+    listener_.bodySample(index, body.config(), m.stamp, T);
   }
   if (outcome == SampleOutcome::Accepted || outcome == SampleOutcome::Lost) onFramesUpdated(nullptr, body_frames_[index]);
   return outcome;
@@ -117,7 +143,9 @@ JointStateOutcome NavigationSession::ingestJointState(std::size_t index, Stamp s
                                                       const std::vector<double>& positions, Stamp receive_time) {
   followClock(receive_time);
   KinematicChainEdges& chain = *chains_[index];
-  const JointStateOutcome outcome = chain.insert(*graph_, stamp, names, positions);
+  const Device& device = *chain_device_[index];
+  const JointStateOutcome outcome =
+      chain.insert(*graph_, device.toGraphTime(stamp), names, positions, nullptr, device.timeSigma());
   if (outcome == JointStateOutcome::Rejected) return outcome;  // counted, named in /diagnostics
   if (outcome == JointStateOutcome::Accepted) {
     std::vector<std::pair<const ChainJoint*, RigidPose>> links;
@@ -152,7 +180,21 @@ void NavigationSession::onFramesUpdated(const std::vector<FrameId>* frames, Fram
 void NavigationSession::evaluateWatch(std::size_t index, bool publish) {
   SessionWatch& w = watches_[index];
   const WatchConfig& c = w.config;
-  graph_->tryLookup(c.target, c.source, Stamp(), c.point, c.confidence, w.result);
+  if (c.pixel) {
+    // The image geometry of now (a probe calibration may have replaced it).
+    Vec3 point;
+    Mat3 covariance;
+    std::string problem;
+    if (pixelPoint(c.source, c.point, point, covariance, problem)) {
+      graph_->tryLookup(c.target, c.source, Stamp(), point, c.confidence, w.result, &covariance);
+    } else {
+      w.result.status = LookupStatus::InvalidArgument;
+      w.result.message = "watch '" + c.name + "': " + problem;
+      w.result.stamp = graph_->now();
+    }
+  } else {
+    graph_->tryLookup(c.target, c.source, Stamp(), c.point, c.confidence, w.result);
+  }
   LookupResult& r = w.result;
   if (r.ok()) {
     w.last_path = r.path;
@@ -193,19 +235,35 @@ void NavigationSession::evaluateChecks(const std::vector<FrameId>* frames, Frame
   }
 }
 
+Device* NavigationSession::findDevice(const std::string& name) {
+  for (auto& d : devices_)
+    if (d->name() == name) return d.get();
+  return nullptr;
+}
+
+std::size_t NavigationSession::findBody(const std::string& frame) const {
+  for (std::size_t i = 0; i < bodies_.size(); ++i)
+    if (bodies_[i]->config().frame == frame) return i;
+  return bodies_.size();
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // Health
 
 std::vector<BodyHealth> NavigationSession::bodyHealth() const {
   const std::vector<FrameInfo> frames = graph_->listFrames();
   std::vector<BodyHealth> out;
-  for (const auto& body : bodies_) {
-    BodyHealth h = body->health();
+  for (std::size_t i = 0; i < bodies_.size(); ++i) {
+    BodyHealth h = bodies_[i]->health();
+    h.device = body_device_[i]->name();
     const auto info = std::find_if(frames.begin(), frames.end(), [&](const FrameInfo& f) { return f.name == h.frame; });
     if (info != frames.end()) {
       h.status = info->status;
       h.age = info->newest_stamp > Stamp() ? info->age : -1.0;
     }
+    const VelocityEstimate v = graph_->trackedVelocity(h.frame);
+    h.speed = v.speed();
+    h.angular_speed = v.V.tail<3>().norm();
     out.push_back(std::move(h));
   }
   return out;

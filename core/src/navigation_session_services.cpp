@@ -20,7 +20,39 @@ std::string NavigationSession::write(const std::string& service, const std::stri
 }
 
 LookupResult NavigationSession::lookup(const LookupRequest& q) const {
-  return graph_->tryLookup(q.target, q.source, q.stamp, q.point, q.confidence);
+  if (!q.pixel) return graph_->tryLookup(q.target, q.source, q.stamp, q.point, q.confidence);
+  LookupResult r;
+  Vec3 point;
+  Mat3 covariance;
+  std::string problem;
+  if (!pixelPoint(q.source, q.point, point, covariance, problem)) {
+    r.status = LookupStatus::InvalidArgument;
+    r.message = "lookup '" + q.target + "' <- '" + q.source + "' with pixel: " + problem;
+    r.stamp = graph_->now();
+    return r;
+  }
+  graph_->tryLookup(q.target, q.source, q.stamp, point, q.confidence, r, &covariance);
+  return r;
+}
+
+bool NavigationSession::pixelPoint(const std::string& image_frame, const Vec3& pixel, Vec3& point, Mat3& covariance,
+                                   std::string& problem) const {
+  const std::optional<ImageSpec> image = graph_->imageSpec(image_frame);
+  if (!image) {
+    problem = "'" + image_frame + "' is not an image frame (its static edge declares no image: pixel geometry)";
+    return false;
+  }
+  if (!pixel.allFinite()) {
+    problem = "the pixel is not finite";
+    return false;
+  }
+  if (pixel.z() != 0.0) {
+    problem = "a pixel is (u, v, 0): z must be 0, got " + fmt(pixel.z());
+    return false;
+  }
+  point = image->point(pixel.x(), pixel.y());
+  covariance = image->pointCovariance(pixel.x(), pixel.y());
+  return true;
 }
 
 RegisterReply NavigationSession::registerPoints(const RegisterRequest& req, const std::string& caller) {

@@ -12,20 +12,6 @@
 
 namespace surgnav {
 
-/// A slot of the kMaxLongCalls waits, released on every way out.
-struct NavigationSession::LongCall {
-  LongCall(std::atomic<int>& count, const std::string& service) : n(count) {
-    if (++n > kMaxLongCalls) {
-      --n;
-      throw InvalidInputError(service + " refused: " + std::to_string(kMaxLongCalls) +
-                              " long calls are already running: try again when one ends");
-    }
-  }
-  ~LongCall() { --n; }
-  LongCall(const LongCall&) = delete;
-  LongCall& operator=(const LongCall&) = delete;
-  std::atomic<int>& n;
-};
 
 namespace {
 

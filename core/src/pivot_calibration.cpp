@@ -199,7 +199,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& poses, con
       f.dist[k] = r.norm();
       const Mat3 RP12 = R[k] * P12;
       Mat3 H = R[k] * P11 * R[k].transpose() - RP12 - RP12.transpose() + P22;
-      H = 0.5 * (H + H.transpose());
+      H = (0.5 * (H + H.transpose())).eval();  // eval: no aliasing
       // s_k^2 = r^T (I - H)^-1 r. While the leverage lambda_max(H) <= |H|_F (H is symmetric) stays well below 1,
       // I - H is well conditioned and one Cholesky solve gives s_k (an iterative eigendecomposition per pose cost
       // half of the whole calibration). lambda_max itself (closed form) only where it can raise the maximum.
@@ -266,7 +266,7 @@ PivotCalibrationResult pivotCalibration(const std::vector<RigidPose>& poses, con
   res.residual_rms_component = std::sqrt(f.ss / (3.0 * n));
   res.sigma_hat = std::sqrt(f.ss / (3.0 * n - 6.0));
   res.covariance = res.sigma_hat * res.sigma_hat * f.ata_inv;
-  res.covariance = 0.5 * (res.covariance + res.covariance.transpose());
+  res.covariance = (0.5 * (res.covariance + res.covariance.transpose())).eval();  // eval: no aliasing
   res.tip_covariance = res.covariance.topLeftCorner<3, 3>();
   res.pivot_covariance = res.covariance.bottomRightCorner<3, 3>();
   res.condition_number = f.cond;

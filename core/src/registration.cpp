@@ -286,7 +286,7 @@ RegistrationResult registerPoints(const RegistrationProblem& P, const Registrati
     const double sigma2 = res.fle_rms_used * res.fle_rms_used / 3.0;  // per axis
     cov = weighted ? Mat6(sigma2 * Minv * S2 * Minv) : Mat6(sigma2 * Minv);
   }
-  cov = 0.5 * (cov + cov.transpose());
+  cov = (0.5 * (cov + cov.transpose())).eval();  // eval: no aliasing
   res.covariance = cov;
   res.T_fixed_moving = UncertainTransform::fromInternal(R, t, cov);
 

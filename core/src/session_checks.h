@@ -1,7 +1,9 @@
 // Request checks of the navigation session (internal to core/src/navigation_session*.cpp).
 #pragma once
 
+#include <atomic>
 #include <cmath>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -9,6 +11,36 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/format.h"
 #include "surgnav/core/navigation_session.h"
+
+namespace surgnav {
+
+/// A slot of the kMaxLongCalls waits, released on every way out.
+struct NavigationSession::LongCall {
+  LongCall(std::atomic<int>& count, const std::string& service) : n(count) {
+    if (++n > kMaxLongCalls) {
+      --n;
+      throw InvalidInputError(service + " refused: " + std::to_string(kMaxLongCalls) +
+                              " long calls are already running: try again when one ends");
+    }
+  }
+  ~LongCall() { --n; }
+  LongCall(const LongCall&) = delete;
+  LongCall& operator=(const LongCall&) = delete;
+  std::atomic<int>& n;
+};
+
+/// The positions (graph time, tracker frame) of the bodies a calibration records; the input thread appends.
+struct NavigationSession::Recording {
+  static constexpr std::size_t kMaxSamples = 1000000;  // 60 s of a 1 kHz body is 60 000
+  std::atomic<bool> active{false};
+  std::mutex mutex;
+  std::size_t body_a = 0, body_b = 0;
+  std::vector<double> t_a, t_b;  // s since `origin`
+  std::vector<Vec3> p_a, p_b;
+  Stamp origin;
+};
+
+}  // namespace surgnav
 
 namespace surgnav::session_checks {
 

@@ -1,6 +1,8 @@
 #include "surgnav/core/tracked_body.h"
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 #include <sstream>
 
 #include "surgnav/core/errors.h"
@@ -132,7 +134,7 @@ SampleOutcome TrackedBody::refuse(SampleOutcome outcome, const std::string& reas
   }
 }
 
-SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, RigidPose* pose) {
+SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, RigidPose* pose, double time_sigma) {
   received_.fetch_add(1, std::memory_order_relaxed);
   const std::string& frame_id = msg.frame_id ? *msg.frame_id : std::string();
   if (frame_id != config_.frame_id) {
@@ -187,7 +189,7 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
     InsertResult result;
     try {
       if (cov) sample.covariance = *cov;
-      result = graph.addCheckedSample(config_.frame, sample, cov.has_value(), cov_validated);
+      result = graph.addCheckedSample(config_.frame, sample, cov.has_value(), cov_validated, time_sigma);
     } catch (const InvalidInputError& e) {
       const std::string what = e.what();
       if (what.find("covariance") != std::string::npos) {
@@ -211,6 +213,11 @@ SampleOutcome TrackedBody::ingest(FrameGraph& graph, const TrackerMessage& msg, 
       recent_[recent_head_] = msg.stamp;
       recent_head_ = (recent_head_ + 1) % recent_.size();
       if (recent_count_ < recent_.size()) ++recent_count_;
+      if (msg.receive_time > Stamp()) {
+        latency_[latency_head_] = static_cast<float>(msg.receive_time - msg.stamp);
+        latency_head_ = (latency_head_ + 1) % latency_.size();
+        if (latency_count_ < latency_.size()) ++latency_count_;
+      }
     }
     if (pose) *pose = sample.pose;
     return SampleOutcome::Accepted;
@@ -238,6 +245,16 @@ BodyHealth TrackedBody::health() const {
   if (config_.error_model.type == BodyErrorModelType::Markers) h.fle_used = config_.error_model.fle_rms * std::sqrt(fleScale());
   std::lock_guard<std::mutex> lock(mutex_);
   h.last_rejection = last_rejection_;
+  if (latency_count_ > 0) {
+    std::vector<float> l(latency_.begin(), latency_.begin() + static_cast<std::ptrdiff_t>(latency_count_));
+    auto at = [&](double q) {
+      const auto k = static_cast<std::size_t>(q * static_cast<double>(l.size() - 1) + 0.5);
+      std::nth_element(l.begin(), l.begin() + static_cast<std::ptrdiff_t>(k), l.end());
+      return static_cast<double>(l[k]);
+    };
+    h.latency_p50 = at(0.5);
+    h.latency_p99 = at(0.99);
+  }
   if (recent_count_ >= 2) {
     const std::size_t newest = (recent_head_ + recent_.size() - 1) % recent_.size();
     const std::size_t oldest = (recent_head_ + recent_.size() - recent_count_) % recent_.size();

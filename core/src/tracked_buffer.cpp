@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "surgnav/core/motion.h"
+
 namespace surgnav {
 
 void TrackedPoseBuffer::reconfigure(const TrackedEdgeConfig& config) {
@@ -9,6 +11,24 @@ void TrackedPoseBuffer::reconfigure(const TrackedEdgeConfig& config) {
   buffer_.reconfigure(config.rules);
   std::lock_guard<std::mutex> lock(checked_mutex_);
   has_checked_covariance_ = false;
+}
+
+InsertResult TrackedPoseBuffer::insert(const TrackedSample& s, double time_sigma) {
+  if (!(time_sigma > 0.0) || !s.valid) return buffer_.insert(s);
+  // The body's velocity through this sample and the ones before it (only the tracker thread inserts, so the tail
+  // read here is still the newest at the insert below).
+  TrackedSample recent[kVelocitySamples];
+  const std::size_t n = buffer_.tail(kVelocitySamples - 1, recent);
+  recent[n] = s;
+  const VelocityEstimate v = estimateVelocity(recent, n + 1);
+  recent[n].covariance += motionCovariance(v, time_sigma);
+  return buffer_.insert(recent[n]);
+}
+
+VelocityEstimate TrackedPoseBuffer::velocity() const {
+  TrackedSample recent[kVelocitySamples];
+  const std::size_t n = buffer_.tail(kVelocitySamples, recent);
+  return estimateVelocity(recent, n);
 }
 
 bool TrackedPoseBuffer::covarianceAlreadyChecked(const Mat6& C) const {

@@ -418,7 +418,7 @@ std::vector<double> Solver::standardizedResiduals(const State& st) const {
     const Vec3 r = whitened(obs_[i], st, w, &J);
     const Mat3P JN = J.lazyProduct(Ninv);
     Mat3 H = JN.lazyProduct(J.transpose());
-    H = 0.5 * (H + H.transpose());
+    H = (0.5 * (H + H.transpose())).eval();  // eval: no aliasing
     const Mat3 M = in_[i] ? Mat3(Mat3::Identity() - H) : Mat3(Mat3::Identity() + H);
     // While the leverage (lambda_max(H) <= |H|_F) stays below 1, one Cholesky solve; near 1 (one observation alone
     // determines a direction, r is ~0 along it anyway) an eigendecomposition with a floor keeps s_i finite.
@@ -490,7 +490,7 @@ UsCalibrationResult Solver::run() {
   const double dof = 3.0 * n_in - p_;
   res.sigma_hat = std::sqrt(c / dof);
   MatP cov = N.ldlt().solve(MatP::Identity(p_, p_));
-  cov = 0.5 * (cov + cov.transpose()) * (res.sigma_hat * res.sigma_hat);
+  cov = (0.5 * (cov + cov.transpose()) * (res.sigma_hat * res.sigma_hat)).eval();  // eval: no aliasing
   res.T_probe_image.R = st.R;
   res.T_probe_image.t = st.t;
   res.pixel_spacing = st.s;

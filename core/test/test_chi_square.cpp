@@ -115,3 +115,19 @@ TEST(ChiSquare, BadArgumentsAreRefusedByName) {
   EXPECT_EQ(chi2cdf(kInf, 6), 1.0);
   EXPECT_EQ(chi2cdf(1e6, 100), 1.0);
 }
+
+TEST(ChiSquare, AnyDofAgreesWithTheExactQuantileAndGrowsPastTheTable) {
+  for (int dof : {1, 6, 50, kChi2MaxDof}) EXPECT_EQ(chi2invAnyDof(0.999, dof), chi2inv(0.999, dof));
+  // Wilson-Hilferty at the table's end against the exact value: the approximation's error there.
+  const double k = 2.0 / (9.0 * kChi2MaxDof), z = 3.090232306167813;
+  const double wh = kChi2MaxDof * std::pow(1.0 - k + z * std::sqrt(k), 3);
+  EXPECT_NEAR(wh / chi2inv(0.999, kChi2MaxDof), 1.0, 1e-3);
+  // Beyond it: increasing, and tending to the normal approximation dof + z sqrt(2 dof) as the skew fades.
+  double previous = chi2inv(0.999, kChi2MaxDof);
+  for (int dof : {101, 200, 1000, 100000}) {
+    const double q = chi2invAnyDof(0.999, dof);
+    EXPECT_GT(q, previous);
+    EXPECT_NEAR(q / (dof + z * std::sqrt(2.0 * dof)), 1.0, 3.0 / std::sqrt(dof)) << dof;
+    previous = q;
+  }
+}

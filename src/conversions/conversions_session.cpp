@@ -187,6 +187,7 @@ std::vector<Vec3> toPoints(const std::vector<geometry_msgs::Point>& points) {
 
 LookupRequest toRequest(const surgnav::LookupPose::Request& req) {
   LookupRequest q;
+  q.pixel = req.pixel;
   q.target = req.target_frame;
   q.source = req.source_frame;
   q.stamp = toStamp(req.stamp);
@@ -250,6 +251,114 @@ CaptureRequest toRequest(const surgnav::CaptureRelation::Request& req) {
   q.name = req.name;
   q.duration = req.duration;
   return q;
+}
+
+TimeOffsetRequest toRequest(const surgnav::CalibrateTimeOffset::Request& req) {
+  TimeOffsetRequest q;
+  q.device = req.device;
+  q.reference_device = req.reference_device;
+  q.frame = req.frame;
+  q.reference_frame = req.reference_frame;
+  q.duration = req.duration;
+  q.max_lag = req.max_lag;
+  q.store = req.store;
+  return q;
+}
+
+namespace {
+template <class Poses>
+std::vector<RigidPose> toPoses(const Poses& poses, const std::string& field) {
+  std::vector<RigidPose> out;
+  out.reserve(poses.size());
+  for (std::size_t i = 0; i < poses.size(); ++i) out.push_back(toRigid(poses[i], field + "[" + std::to_string(i) + "]"));
+  return out;
+}
+std::vector<Stamp> toStamps(const std::vector<ros::Time>& stamps) {
+  std::vector<Stamp> out;
+  out.reserve(stamps.size());
+  for (const ros::Time& t : stamps) out.push_back(toStamp(t));
+  return out;
+}
+}  // namespace
+
+UsProbeRequest toRequest(const surgnav::CalibrateUsProbe::Request& req) {
+  UsProbeRequest q;
+  q.probe_frame = req.probe_frame;
+  q.image_frame = req.image_frame;
+  q.reference_frame = req.reference_frame;
+  q.pixels.reserve(req.pixels.size());
+  for (const geometry_msgs::Point& p : req.pixels) q.pixels.emplace_back(p.x, p.y);
+  q.stamps = toStamps(req.stamps);
+  q.probe_poses = toPoses(req.probe_poses, "probe_poses");
+  q.targets = toPoints(req.targets);
+  q.pixel_sigma = req.pixel_sigma;
+  q.elevation_sigma = req.elevation_sigma;
+  q.store = req.store;
+  q.force = req.force;
+  return q;
+}
+
+HandEyeRequest toRequest(const surgnav::CalibrateHandEye::Request& req) {
+  HandEyeRequest q;
+  q.base_frame = req.base_frame;
+  q.hand_frame = req.hand_frame;
+  q.sensor_frame = req.sensor_frame;
+  q.target_frame = req.target_frame;
+  q.stamps = toStamps(req.stamps);
+  q.hand_poses = toPoses(req.hand_poses, "hand_poses");
+  q.sensor_poses = toPoses(req.sensor_poses, "sensor_poses");
+  q.rotation_weight = req.rotation_weight;
+  q.max_sample_distance = req.max_sample_distance;
+  q.x_child_frame = req.x_child_frame;
+  q.store = req.store;
+  q.force = req.force;
+  return q;
+}
+
+void fillResponse(const UsProbeReply& reply, surgnav::CalibrateUsProbe::Response& res) {
+  const UsCalibrationResult& r = reply.result;
+  res.success = true;
+  res.message = reply.message;
+  for (const std::string& s : reply.refused) res.message += "; refused " + s;
+  res.transform = toTransformMsg(r.T_probe_image.R, r.T_probe_image.t);
+  res.pixel_spacing = {r.pixel_spacing.x(), r.pixel_spacing.y()};
+  for (int i = 0; i < 8; ++i)
+    for (int k = 0; k < 8; ++k) res.covariance[8 * i + k] = r.covariance(i, k);
+  if (r.point) res.point = toPointMsg(*r.point);
+  res.residual_rms = r.residual_rms;
+  res.residuals = r.residuals;
+  res.outliers.assign(r.outliers.begin(), r.outliers.end());
+  res.condition = r.condition;
+  res.stored = reply.stored;
+}
+
+void fillResponse(const HandEyeReply& reply, surgnav::CalibrateHandEye::Response& res) {
+  const HandEyeResult& r = reply.result;
+  res.success = true;
+  res.message = reply.message;
+  for (const std::string& s : reply.refused) res.message += "; refused " + s;
+  res.hand_to_target = toTransformMsg(r.hand_to_target.rotation(), r.hand_to_target.translation());
+  res.base_to_sensor = toTransformMsg(r.base_to_sensor.rotation(), r.base_to_sensor.translation());
+  res.covariance_x = toArray36(r.hand_to_target.messageCovariance());
+  res.covariance_y = toArray36(r.base_to_sensor.messageCovariance());
+  res.rotation_residual_rms = r.rotation_residual_rms;
+  res.translation_residual_rms = r.translation_residual_rms;
+  res.residuals = r.translation_residuals;
+  res.outliers.assign(r.outliers.begin(), r.outliers.end());
+  res.rotation_spread = r.rotation_spread;
+  res.stored = reply.stored;
+}
+
+void fillResponse(const TimeOffsetReply& reply, surgnav::CalibrateTimeOffset::Response& res) {
+  res.success = true;
+  res.message = reply.message;
+  res.offset = reply.offset;
+  res.offset_sigma = reply.offset_sigma;
+  res.previous_offset = reply.previous_offset;
+  res.error = reply.error;
+  res.correlation = reply.alignment.correlation;
+  res.samples = static_cast<std::uint32_t>(reply.alignment.samples);
+  res.stored = reply.stored;
 }
 
 void fillResponse(const RegisterReply& reply, surgnav::RegisterPoints::Response& res) {

@@ -75,6 +75,11 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const BodyHealth& h) {
   if (h.fit_error >= 0.0) status.values.push_back(keyValue("marker fit error (m)", fmt(h.fit_error)));
   if (h.fle_used > 0.0) status.values.push_back(keyValue("FLE used (m)", fmt(h.fle_used)));
   status.values.push_back(keyValue("last rejection", h.last_rejection));
+  status.values.push_back(keyValue("device", h.device));
+  status.values.push_back(keyValue("latency p50 (s)", h.latency_p50 >= 0.0 ? fmt(h.latency_p50) : "n/a"));
+  status.values.push_back(keyValue("latency p99 (s)", h.latency_p99 >= 0.0 ? fmt(h.latency_p99) : "n/a"));
+  status.values.push_back(keyValue("speed (m/s)", fmt(h.speed)));
+  status.values.push_back(keyValue("angular speed (rad/s)", fmt(h.angular_speed)));
   return status;
 }
 

@@ -13,6 +13,7 @@ void NavigationNode::watchUpdated(const SessionWatch& watch) {
   const WatchConfig& c = watch.config;
   WatchOutput& out = watch_outputs_[watch.index];
   ros_conv::fillErrorBound(watch.result, c.name, c.target, c.source, c.point, c.confidence, out.message);
+  out.message.pixel = c.pixel;
   error_bounds_publisher_.publish(out.message);
   if (!watch.result.ok()) return;  // an invalid chain is never published as a pose
   if (out.pose_publisher.getNumSubscribers() > 0) {

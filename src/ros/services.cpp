@@ -5,6 +5,9 @@
 #include <std_srvs/Trigger.h>
 
 #include "surgnav/CalibratePivot.h"
+#include "surgnav/CalibrateHandEye.h"
+#include "surgnav/CalibrateTimeOffset.h"
+#include "surgnav/CalibrateUsProbe.h"
 #include "surgnav/CaptureRelation.h"
 #include "surgnav/CollectPoint.h"
 #include "surgnav/ListFrames.h"
@@ -66,6 +69,12 @@ void NavigationNode::advertiseServices() {
   add(pnh_, "calibrate_pivot", guarded<CalibratePivot>("calibrate_pivot", [&s](const auto& req, auto& res, const std::string& caller) {
         ros_conv::fillResponse(s.calibratePivot(ros_conv::toRequest(req), caller), res);
       }));
+  add(pnh_, "calibrate_us_probe", guarded<CalibrateUsProbe>("calibrate_us_probe", [&s](const auto& req, auto& res, const std::string& caller) {
+        ros_conv::fillResponse(s.calibrateUsProbe(ros_conv::toRequest(req), caller), res);
+      }));
+  add(pnh_, "calibrate_hand_eye", guarded<CalibrateHandEye>("calibrate_hand_eye", [&s](const auto& req, auto& res, const std::string& caller) {
+        ros_conv::fillResponse(s.calibrateHandEye(ros_conv::toRequest(req), caller), res);
+      }));
   add(pnh_, "set_transform", guarded<SetTransform>("set_transform", [&s](const auto& req, auto& res, const std::string& caller) {
         const std::string what = "set_transform '" + req.parent_frame + "' -> '" + req.child_frame + "'";
         // SetTransform.srv: a quaternion off unit by more than 1e-3 is refused.
@@ -93,6 +102,10 @@ void NavigationNode::advertiseServices() {
   add(long_pnh_, "verify_point", guarded<VerifyPoint>("verify_point", [&s](const auto& req, auto& res, const std::string&) {
         RosClock clock;
         ros_conv::fillResponse(s.verifyPoint(ros_conv::toRequest(req), clock), req.image_frame, res);
+      }));
+  add(long_pnh_, "calibrate_time_offset", guarded<CalibrateTimeOffset>("calibrate_time_offset", [&s](const auto& req, auto& res, const std::string& caller) {
+        RosClock clock;
+        ros_conv::fillResponse(s.calibrateTimeOffset(ros_conv::toRequest(req), caller, clock), res);
       }));
   add(long_pnh_, "capture_relation", guarded<CaptureRelation>("capture_relation", [&s](const auto& req, auto& res, const std::string& caller) {
         RosClock clock;

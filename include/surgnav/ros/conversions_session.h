@@ -9,6 +9,9 @@
 #include <std_msgs/Header.h>
 
 #include "surgnav/CalibratePivot.h"
+#include "surgnav/CalibrateHandEye.h"
+#include "surgnav/CalibrateTimeOffset.h"
+#include "surgnav/CalibrateUsProbe.h"
 #include "surgnav/CaptureRelation.h"
 #include "surgnav/CollectPoint.h"
 #include "surgnav/ErrorBound.h"
@@ -72,12 +75,19 @@ PivotRequest toRequest(const surgnav::CalibratePivot::Request& req);
 CollectRequest toRequest(const surgnav::CollectPoint::Request& req);
 VerifyRequest toRequest(const surgnav::VerifyPoint::Request& req);
 CaptureRequest toRequest(const surgnav::CaptureRelation::Request& req);
+TimeOffsetRequest toRequest(const surgnav::CalibrateTimeOffset::Request& req);
+/// Poses converted with toRigid (InvalidInputError naming probe_poses[i] / hand_poses[i] / sensor_poses[i]).
+UsProbeRequest toRequest(const surgnav::CalibrateUsProbe::Request& req);
+HandEyeRequest toRequest(const surgnav::CalibrateHandEye::Request& req);
 /// success = true and every field of the reply (the stored / fused transform when there is one).
 void fillResponse(const RegisterReply& reply, surgnav::RegisterPoints::Response& res);
 void fillResponse(const PivotReply& reply, surgnav::CalibratePivot::Response& res);
 void fillResponse(const CollectReply& reply, const std::string& reference_frame, surgnav::CollectPoint::Response& res);
 void fillResponse(const VerifyReply& reply, const std::string& image_frame, surgnav::VerifyPoint::Response& res);
 void fillResponse(const CaptureReply& reply, surgnav::CaptureRelation::Response& res);
+void fillResponse(const TimeOffsetReply& reply, surgnav::CalibrateTimeOffset::Response& res);
+void fillResponse(const UsProbeReply& reply, surgnav::CalibrateUsProbe::Response& res);
+void fillResponse(const HandEyeReply& reply, surgnav::CalibrateHandEye::Response& res);
 void fillResponse(const FrameListing& listing, surgnav::ListFrames::Response& res);
 
 }  // namespace surgnav::ros_conv

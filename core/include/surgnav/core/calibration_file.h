@@ -21,10 +21,18 @@
 //         samples: 412                              # poses / fiducials used (>= 0)
 //         residual: 0.00031                         # RMS fit residual, m (>= 0; pivot RMS, FRE, ...)
 //         note: ""                                  # optional free text
+//       image: {pixel_spacing: [sx, sy], pixel_spacing_sigma: [.., ..], elevation_sigma: ..}
+//                                                   # version 3, an ultrasound image frame's pixel geometry (m/pixel,
+//                                                   # m): ~calibrate_us_probe stores it with the edge
 //   relations:                                      # version 2: the captured relations of consistency checks
 //     - name: second_reference                      # the check's name; parent = frame_a, child = frame_b
 //       parent: patient_ref                         # then the same keys as an entry
 //       ...
+//   devices:                                        # version 3: calibrated device clocks (~calibrate_time_offset)
+//     - name: tracker2                              # the scene's device
+//       clock_offset: 0.0151                        # s: graph time = device stamp + clock_offset
+//       clock_offset_sigma: 0.0004                  # s
+//       provenance: {date, method, samples, residual, note}   # as an entry's
 //   checksum: "crc32:1a2b3c4d"                      # CRC-32 of every byte before this line
 //
 // Doubles are written with 17 significant digits, so values round-trip exactly. The checksum line is last:
@@ -51,9 +59,10 @@
 
 namespace surgnav {
 
-/// Newest format version this code reads (and writes when there are relations; files without are version 1);
-/// files with a higher version are refused.
-constexpr int kCalibrationFormatVersion = 2;
+/// Newest format version this code reads; files with a higher version are refused. A file is written with the
+/// lowest version that holds its content (1: entries; 2: relations; 3: device clocks or image geometry), so that a
+/// file without the newer content stays readable by older builds.
+constexpr int kCalibrationFormatVersion = 3;
 /// How many good previous files are kept: <file>.bak (the newest), <file>.bak.2, ... <file>.bak.5.
 constexpr int kCalibrationBackups = 5;
 
@@ -63,11 +72,20 @@ struct StoredRelation {
   StaticEdge relation;
 };
 
+/// A device's calibrated clock (~calibrate_time_offset with store).
+struct StoredDeviceClock {
+  std::string name;
+  double clock_offset = 0.0;        ///< s
+  double clock_offset_sigma = 0.0;  ///< s
+  Provenance provenance;
+};
+
 struct CalibrationData {
   int version = kCalibrationFormatVersion;
   std::string saved;  ///< ISO 8601 UTC time of the save that wrote the file (set by saveCalibrationFile)
   std::vector<StaticEdge> entries;
   std::vector<StoredRelation> relations;  ///< consistency checks' captured relations (version 2)
+  std::vector<StoredDeviceClock> devices;  ///< calibrated device clocks (version 3)
 
   /// The entry whose child is `child`, or nullptr.
   const StaticEdge* find(const std::string& child) const;
@@ -75,6 +93,8 @@ struct CalibrationData {
   void upsert(const StaticEdge& entry);
   const StoredRelation* findRelation(const std::string& name) const;
   void upsertRelation(const StoredRelation& relation);
+  const StoredDeviceClock* findDevice(const std::string& name) const;
+  void upsertDevice(const StoredDeviceClock& clock);
   /// Removes the entry with this child; returns whether there was one.
   bool remove(const std::string& child);
 };

@@ -89,6 +89,9 @@ class CalibrationStore {
   const CalibrationLoadResult& loadResult() const { return load_result_; }
 
   WriteResult write(const WriteRequest& request);
+  /// Several edges in one write, all or nothing (the hand-eye calibration's two): validated, persisted in one save,
+  /// applied, announced once; each audited. Every request must have the same `store`.
+  WriteResult writeAll(const std::vector<WriteRequest>& requests);
 
   /// The captured relation of a consistency check (not an edge of the graph): persisted (always; refused without a
   /// calibration file, while locked, or for a name `allowed_names` does not hold), then announced through the
@@ -97,6 +100,14 @@ class CalibrationStore {
                             const std::vector<std::string>& allowed_names);
   /// The relations the calibration file holds (after load()).
   std::vector<StoredRelation> relations() const;
+
+  /// A device's calibrated clock (~calibrate_time_offset with store): persisted (always; refused without a
+  /// calibration file, while locked, or for a device `known_devices` does not hold), audited. The caller applies it
+  /// to the device once accepted.
+  WriteResult writeDeviceClock(const std::string& caller, const StoredDeviceClock& clock,
+                               const std::vector<std::string>& known_devices);
+  /// The device clocks the calibration file holds (after load()).
+  std::vector<StoredDeviceClock> deviceClocks() const;
 
   /// Write protection; audited. Returns a message for the service reply.
   std::string setLocked(bool locked, const std::string& caller);
@@ -124,6 +135,10 @@ class CalibrationStore {
   void announceLocked();
   void auditLocked(const std::string& service, const std::string& caller, const StaticEdge* old_edge,
                    const StaticEdge* new_edge, bool store, bool accepted, const std::string& message);
+  /// One audit line; `what`, `old_json`, `new_json` are JSON values.
+  void auditLineLocked(const std::string& service, const std::string& caller, const std::string& what,
+                       const std::string& old_json, const std::string& new_json, bool store, bool accepted,
+                       const std::string& message);
   std::optional<StaticEdge> liveEdgeLocked(const std::string& child) const;
 
   FrameGraph& graph_;

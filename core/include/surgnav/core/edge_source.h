@@ -49,6 +49,8 @@ class EdgeSource {
   virtual std::size_t sampleCount() const { return 0; }
   /// Interpolating across more rotation than this (rad) warns; infinity for sources that never interpolate it.
   virtual double maxRotationWarning() const;
+  /// The time from t to the nearest sample (s): how far an answer at t leans on interpolation (0 for a constant edge).
+  virtual double nearestSampleDistance(Stamp) const { return 0.0; }
   /// What MISSING means for this source, for the message ("the tracker reported the body lost", ...).
   virtual std::string missingReason() const { return "no valid data"; }
 };
@@ -98,6 +100,7 @@ class TrackedEdgeSource : public EdgeSource {
   void clear() override { buffer_.clear(); }
   std::size_t sampleCount() const override { return buffer_.buffer().counters().count; }
   double maxRotationWarning() const override { return buffer_.config().max_rotation_warning; }
+  double nearestSampleDistance(Stamp t) const override { return buffer_.buffer().nearestDistance(t); }
   std::string missingReason() const override { return "the tracker reported the body lost"; }
 
  private:
@@ -119,6 +122,8 @@ class JointReadings {
   virtual bool movable(std::size_t index) const = 0;
   virtual void clear() = 0;
   virtual std::size_t readingCount() const = 0;
+  /// The time from t to the nearest reading (s).
+  virtual double nearestReadingDistance(Stamp t) const = 0;
   /// The chain's name, for messages.
   virtual const std::string& chainName() const = 0;
 };
@@ -148,6 +153,7 @@ class JointEdgeSource : public EdgeSource {
   }
   void clear() override { readings_->clear(); }  // the chain's joints share it: clearing it twice is harmless
   std::size_t sampleCount() const override { return timeDependent() ? readings_->readingCount() : 0; }
+  double nearestSampleDistance(Stamp t) const override { return timeDependent() ? readings_->nearestReadingDistance(t) : 0.0; }
   std::string missingReason() const override {
     return "the joint state of chain '" + readings_->chainName() + "' lacks the joint or holds NaN";
   }

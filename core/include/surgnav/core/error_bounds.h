@@ -40,6 +40,11 @@ double chi2cdf(double x, int dof);
 /// Throws InvalidInputError unless confidence is in (0, 1) and dof in [1, kChi2MaxDof].
 double chi2inv(double confidence, int dof);
 
+/// The chi-square quantile for any dof >= 1: chi2inv for dof <= kChi2MaxDof, above it the Wilson-Hilferty
+/// approximation dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3 with z the normal quantile (relative error below 1e-3
+/// from dof 100 on). For the plausibility rules, whose residual sums have 3N - 6 degrees of freedom for N points.
+double chi2invAnyDof(double confidence, int dof);
+
 /// The three figures for one 3-vector error (position in m, or orientation in rad).
 struct ErrorFigures {
   double rms = 0.0;         ///< sqrt(trace Sigma)
@@ -73,5 +78,10 @@ struct PointErrorReport {
 /// Error report of T_target_source at q_source (m) for a confidence in (0, 1).
 PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, const Vec3& q_source,
                                   double confidence = kDefaultConfidence);
+/// As above for a point that is itself uncertain, with covariance Sigma_q (m^2, source frame; an ultrasound pixel's
+/// spacing and beam-thickness error, independent of the chain): the point covariance gains R Sigma_q R^T and the
+/// per-axis worst case |R| (bound_sigmas sqrt(diag Sigma_q)).
+PointErrorReport pointErrorReport(const UncertainTransform& T_target_source, const Vec3& q_source, const Mat3& Sigma_q,
+                                  double bound_sigmas, double confidence);
 
 }  // namespace surgnav

@@ -65,6 +65,7 @@
 
 #include "surgnav/core/edge_source.h"
 #include "surgnav/core/error_bounds.h"
+#include "surgnav/core/motion.h"
 #include "surgnav/core/static_edge.h"
 #include "surgnav/core/time.h"
 #include "surgnav/core/tracked_buffer.h"
@@ -126,6 +127,9 @@ struct LookupResult {
   /// Largest rotation interpolated across on the chain (rad) and the edge (child) where; a warning (the result
   /// stays valid) when it exceeds that edge's max_rotation_warning: `warning` says so.
   double max_interpolated_rotation = 0.0;
+  /// Explicit-time queries: the largest, over the chain's time-dependent edges, of the time between the query and
+  /// the edge's nearest sample (s): how far the answer leans on interpolation (0 for latest queries).
+  double sample_distance = 0.0;
   std::string warning;
 
   // Failure details (meaningful for the matching status only).
@@ -223,8 +227,14 @@ class FrameGraph {
   /// tracker-input rules of tracked_body.h check a driver's quaternion once, with their own tolerance). The
   /// covariance as for the overloads above (covariance_given false = the edge's default).
   /// `sample` is the caller's scratch: the graph may change it (the default covariance, a lost report's stamp).
+  /// time_sigma (s) > 0: the sample's time uncertainty, whose motion term its covariance gets (motion.h).
   InsertResult addCheckedSample(const std::string& body, TrackedSample& sample, bool covariance_given,
-                                bool covariance_validated);
+                                bool covariance_validated, double time_sigma = 0.0);
+  /// The velocity of a tracked body from its newest samples (motion.h). UnknownFrameError for a frame without a
+  /// tracked edge.
+  VelocityEstimate trackedVelocity(const std::string& body) const;
+  /// Moves the buffered samples of a tracked body by `seconds` (its device's clock offset changed).
+  void shiftTracked(const std::string& body, double seconds);
   /// The tracker reported the body lost at `stamp`: the edge is MISSING until a newer valid sample. A stamp
   /// older than the newest sample (a receive time behind the driver's stamps) is placed just after it.
   InsertResult markMissing(const std::string& body, Stamp stamp);
@@ -245,8 +255,10 @@ class FrameGraph {
   // ----- queries -----
   /// Non-throwing: fills `out` (status, transform, point report, path, stamp; details and message on failure).
   /// time 0 = latest common time. confidence in (0, 1). Never throws for bad arguments (InvalidArgument).
+  /// point_covariance (optional): the point's own covariance in the source frame (m^2), e.g. an ultrasound pixel's
+  /// (ImageSpec::pointCovariance); it adds to the point's figures (error_bounds.h).
   void tryLookup(const std::string& target, const std::string& source, Stamp time, const Vec3& point_source,
-                 double confidence, LookupResult& out) const noexcept;
+                 double confidence, LookupResult& out, const Mat3* point_covariance = nullptr) const noexcept;
   LookupResult tryLookup(const std::string& target, const std::string& source, Stamp time = Stamp(),
                          const Vec3& point_source = Vec3::Zero(),
                          double confidence = kDefaultConfidence) const noexcept;
@@ -267,6 +279,8 @@ class FrameGraph {
   EdgeKind edgeKind(const std::string& frame) const;
   /// The parent of `frame` ("" for a root). UnknownFrameError for an unknown frame.
   std::string parentOf(const std::string& frame) const;
+  /// The pixel geometry of an image frame (the child of a static edge with an ImageSpec), or none.
+  std::optional<ImageSpec> imageSpec(const std::string& frame) const;
   /// A copy of the buffered samples of the tracked edge of `body`, oldest first.
   std::vector<TrackedSample> trackedSamples(const std::string& body) const;
 
@@ -280,13 +294,13 @@ class FrameGraph {
   void setStaticImpl(const StaticEdge& edge, bool replace);
   /// check_covariance: the sample carries its own covariance (else the edge's default); validated: it needs no check.
   InsertResult insertSample(const std::string& body, TrackedSample& sample, bool check_covariance,
-                            bool validated = false);
+                            bool validated = false, double time_sigma = 0.0);
   /// false when stamp is a backwards jump of the clock (setCurrentTime only)
   bool advanceClock(Stamp stamp);
   void clearBuffersLocked(Stamp new_now);
   /// One lookup attempt; false when the data moved under a latest query (retry). (frame_graph_lookup.cpp)
   bool lookupOnce(const std::string& target, const std::string& source, Stamp time, const Vec3& point_source,
-                  double confidence, LookupResult& out) const;
+                  double confidence, LookupResult& out, const Mat3* point_covariance) const;
   /// T_parent_child of one edge at t_query into T (or `use` pointing at a static edge); false on failure
   /// (`out` filled) or when the data moved (`moved`).
   bool evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, Stamp now_stamp, UncertainTransform& scratch,

@@ -108,6 +108,12 @@ class KinematicChain {
   const std::vector<std::string>& movableJointNames() const { return movable_names_; }
   /// The index in q of joints()[joint], -1 for a fixed joint.
   int positionIndex(std::size_t joint) const { return position_index_.at(joint); }
+  /// The joint index of the k-th movable joint (the inverse of positionIndex).
+  std::size_t movableJointIndex(std::size_t k) const {
+    for (std::size_t i = 0; i < position_index_.size(); ++i)
+      if (position_index_[i] == static_cast<int>(k)) return i;
+    return position_index_.size();
+  }
 
   /// Sets the error model of joint `name` (ConfigError naming the joint and field when it is not on the chain,
   /// a sigma or bound is negative or not finite, or a fixed joint is given a position error).
@@ -131,6 +137,9 @@ class KinematicChain {
   /// The edge T_parent_child(q) of joints()[index] (q ignored for a fixed joint) with the covariance of its
   /// origin and reading errors and one error source for each (see the file comment).
   UncertainTransform jointEdge(std::size_t index, double q) const;
+  /// As above with `extra_variance` (rad^2 or m^2, >= 0) added to the reading's variance and k sqrt(extra) to its
+  /// bound: the motion term of a joint moving at the reading's time uncertainty (motion.h).
+  UncertainTransform jointEdge(std::size_t index, double q, double extra_variance) const;
   /// T_root_tip(q) = product of the joint edges, with covariance and every joint's error sources.
   UncertainTransform transform(const Eigen::VectorXd& q) const;
   UncertainTransform transform(const std::vector<std::string>& names, const std::vector<double>& positions) const;
@@ -141,6 +150,8 @@ class KinematicChain {
                                  const std::string& root_link, const std::string& tip_link);
   void checkPositions(const Eigen::VectorXd& q) const;
   void rebuildErrors(std::size_t index);
+  // The reading error E of joint `index` with this variance and bound (the identity when both are 0).
+  UncertainTransform readingError(std::size_t index, double variance, double bound) const;
   // jointEdge without the checks.
   UncertainTransform edge(std::size_t index, double q) const;
   // M(q) of joint `index`, exact.

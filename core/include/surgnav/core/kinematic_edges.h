@@ -81,8 +81,11 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
   /// chain's joints or holds NaN is a lost sample (the chain is MISSING until a complete one); mismatched
   /// lengths, duplicate names or stamp 0 are rejected; a stamp older than the newest is dropped, one too far
   /// ahead of the clock refused (rejected). `problem` says why (named joint, field, numbers).
+  /// time_sigma (s) > 0: the reading's time uncertainty (its device's clock model): each movable joint's reading
+  /// variance gets sigma_t^2 (qdot^2 + var qdot) with qdot from a line fit over the newest readings (motion.h).
   JointStateOutcome insert(FrameGraph& graph, Stamp stamp, const std::vector<std::string>& names,
-                           const std::vector<double>& positions, std::string* problem = nullptr);
+                           const std::vector<double>& positions, std::string* problem = nullptr,
+                           double time_sigma = 0.0);
 
   const KinematicChainConfig& config() const { return config_; }
   const KinematicChain& chain() const { return *config_.chain; }
@@ -99,16 +102,21 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
   bool newestStamp(Stamp& out) const override { return buffer_.newestStamp(out); }
   bool movable(std::size_t index) const override;
   void clear() override { buffer_.clear(); }
+  /// Moves every reading by `seconds` (the device's clock offset changed); the caller bumps the graph's version.
+  void shift(double seconds) { buffer_.shift(seconds); }
   std::size_t readingCount() const override { return buffer_.counters().count; }
+  double nearestReadingDistance(Stamp t) const override { return buffer_.nearestDistance(t); }
   const std::string& chainName() const override { return config_.name; }
 
  private:
   struct Reading {
     Stamp stamp;
     bool valid = false;
-    std::vector<double> q;  // movable joints in chain order
+    std::vector<double> q;              // movable joints in chain order
+    std::vector<double> time_variance;  // per movable joint: the motion term's variance (empty = none)
   };
   JointStateOutcome reject(const std::string& why, std::string* problem);
+  std::vector<double> motionVariance(const Reading& r, double time_sigma) const;
 
   KinematicChainConfig config_;
   TimeBuffer<Reading> buffer_;

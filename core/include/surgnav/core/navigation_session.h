@@ -38,6 +38,7 @@
 
 #include "surgnav/core/calibration_store.h"
 #include "surgnav/core/consistency_check.h"
+#include "surgnav/core/device.h"
 #include "surgnav/core/frame_graph.h"
 #include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/pivot_calibration.h"
@@ -127,6 +128,10 @@ class NavigationSession {
   CalibrationStore& store() { return *store_; }
   std::size_t bodyCount() const { return bodies_.size(); }
   const TrackedBody& body(std::size_t i) const { return *bodies_[i]; }
+  std::size_t deviceCount() const { return devices_.size(); }
+  const Device& device(std::size_t i) const { return *devices_[i]; }
+  /// The device of a tracked body / kinematic chain (scene order).
+  const Device& bodyDevice(std::size_t body) const { return *body_device_[body]; }
   std::size_t chainCount() const { return chains_.size(); }
   const KinematicChainEdges& chain(std::size_t i) const { return *chains_[i]; }
   std::size_t watchCount() const { return watches_.size(); }
@@ -162,7 +167,16 @@ class NavigationSession {
   std::string saveCalibration(const std::string& caller);
   std::string setLocked(bool locked, const std::string& caller);
 
+  /// ~calibrate_us_probe (images by stamp: the probe looked up at each, an image refused with its reason).
+  UsProbeReply calibrateUsProbe(const UsProbeRequest& request, const std::string& caller);
+  /// ~calibrate_hand_eye (poses by stamp: both looked up at each; a stale marker or joint state refuses the pose).
+  HandEyeReply calibrateHandEye(const HandEyeRequest& request, const std::string& caller);
+
   // ----- waits (long-call threads) -----
+  /// ~calibrate_time_offset: records `duration` s of both bodies (or takes the buffered samples), aligns their
+  /// principal-axis signals (temporal_calibration.h) and, with store, stores the device's new offset through the
+  /// write path and applies it (its bodies' and chains' buffered samples move with the offset).
+  TimeOffsetReply calibrateTimeOffset(const TimeOffsetRequest& request, const std::string& caller, Clock& clock);
   CollectReply collectPoint(const CollectRequest& request, Clock& clock);
   VerifyReply verifyPoint(const VerifyRequest& request, Clock& clock);
   CaptureReply captureRelation(const CaptureRequest& request, const std::string& caller, Clock& clock);
@@ -187,6 +201,17 @@ class NavigationSession {
                      double confidence, double timeout, Clock& clock, OnSample&& on_sample, OnBreak&& on_break);
   StillWindow::Average collectStill(const std::string& what, const std::string& tip, const std::string& reference,
                                     const Vec3& point, double duration, double max_motion, double timeout, Clock& clock);
+  /// The metric point and its covariance (image frame) of a pixel (u, v, 0) of an image frame; false with the
+  /// problem when the frame has no image geometry or the pixel is bad.
+  bool pixelPoint(const std::string& image_frame, const Vec3& pixel, Vec3& point, Mat3& covariance,
+                  std::string& problem) const;
+  /// The device called `name`, or nullptr.
+  Device* findDevice(const std::string& name);
+  /// The index of the tracked body of `frame` (bodyCount() when none).
+  std::size_t findBody(const std::string& frame) const;
+  /// Records the positions of tracked bodies while a time-offset calibration collects (input thread adds).
+  struct Recording;
+  void record(std::size_t body, Stamp stamp, const RigidPose& T);
   /// The write path; throws Error(message) when refused.
   std::string write(const std::string& service, const std::string& caller, const StaticEdge& edge, bool store);
 
@@ -195,8 +220,11 @@ class NavigationSession {
   SessionListener& listener_;
   std::unique_ptr<FrameGraph> graph_;
   std::unique_ptr<CalibrationStore> store_;
+  std::vector<std::unique_ptr<Device>> devices_;
   std::vector<std::unique_ptr<TrackedBody>> bodies_;
   std::vector<FrameId> body_frames_;
+  std::vector<Device*> body_device_, chain_device_;
+  std::unique_ptr<Recording> recording_;
   std::vector<std::shared_ptr<KinematicChainEdges>> chains_;
   std::vector<std::vector<FrameId>> chain_frames_;  // per chain: its link frames
   std::unique_ptr<ConsistencyMonitor> monitor_;

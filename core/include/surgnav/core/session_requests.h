@@ -13,6 +13,9 @@
 #include "surgnav/core/pivot_calibration.h"
 #include "surgnav/core/registration.h"
 #include "surgnav/core/still_window.h"
+#include "surgnav/core/hand_eye.h"
+#include "surgnav/core/temporal_calibration.h"
+#include "surgnav/core/us_calibration.h"
 #include "surgnav/core/time.h"
 #include "surgnav/core/types.h"
 
@@ -24,6 +27,7 @@ struct LookupRequest {
   Stamp stamp;
   Vec3 point = Vec3::Zero();  ///< m in the source frame
   double confidence = 0.0;    ///< 0 = 0.95
+  bool pixel = false;         ///< point is (u, v, 0) in pixels of source, an image frame (static_edge.h ImageSpec)
 };
 
 /// ~register_points: paired points, fixed_points in fixed_frame and moving_points in moving_frame.
@@ -95,6 +99,69 @@ struct CaptureRequest {
 };
 struct CaptureReply {
   TransformAverage average;
+  std::string message;
+};
+
+/// ~calibrate_time_offset: the clock offset of `device` against `reference_device` from a motion both saw.
+struct TimeOffsetRequest {
+  std::string device, reference_device;
+  std::string frame, reference_frame;  ///< a body of each, moving rigidly together
+  double duration = 0.0;               ///< s of motion to record (<= 60); 0 = the buffered samples
+  double max_lag = 0.0;                ///< s, 0 = 0.5
+  bool store = false;
+};
+struct TimeOffsetReply {
+  TemporalCalibrationResult alignment;  ///< of the graph-time signals: alignment.offset is the change found
+  double offset = 0.0;                  ///< s, the device's total clock offset (graph time = device stamp + offset)
+  double offset_sigma = 0.0;            ///< s, of the alignment and of the reference device's own offset
+  double previous_offset = 0.0;         ///< s
+  double error = 0.0;                   ///< sqrt(2 (1 - correlation)): normalised RMS residual of the alignment
+  bool stored = false;
+  std::string message;
+};
+
+/// ~calibrate_us_probe: T_probe_image and the pixel scales from images of targets (us_calibration.h).
+struct UsProbeRequest {
+  std::string probe_frame, image_frame, reference_frame;
+  std::vector<Eigen::Vector2d> pixels;  ///< (u, v) per image
+  std::vector<Stamp> stamps;            ///< per image: T_ref_probe looked up at it; or
+  std::vector<RigidPose> probe_poses;   ///< per image T_ref_probe (offline)
+  std::vector<Vec3> targets;            ///< per image (reference frame, m); empty = one fixed unknown point
+  double pixel_sigma = 0.0;             ///< px, 0 = 1
+  double elevation_sigma = 0.0;         ///< m, 0 = the image frame's scene value (or isotropic)
+  bool store = false;
+  bool force = false;                   ///< store although the residuals contradict pixel_sigma (audited)
+};
+struct UsProbeReply {
+  UsCalibrationResult result;
+  std::vector<std::string> refused;  ///< images left out before the fit, each with its reason (a stamp's lookup)
+  double plausibility = 0.0;         ///< sum of the whitened squared residuals
+  double plausibility_limit = 0.0;   ///< chi2inv(0.999, 3 n - p)
+  bool stored = false;
+  std::string message;
+};
+
+/// ~calibrate_hand_eye: A_i X = Y B_i (hand_eye.h).
+struct HandEyeRequest {
+  std::string base_frame, hand_frame, sensor_frame, target_frame;
+  std::vector<Stamp> stamps;            ///< per pose: A_i and B_i looked up at it; or
+  std::vector<RigidPose> hand_poses;    ///< A_i = T_base_hand_i (offline)
+  std::vector<RigidPose> sensor_poses;  ///< B_i = T_sensor_target_i (offline)
+  double rotation_weight = 0.0;         ///< m/rad, 0 = 0.1
+  /// A pose is refused when the nearest marker sample or joint reading is farther than this from its stamp (s;
+  /// 0 = kHandEyeMaxSampleDistance): an answer leaning on interpolation across the robot's motion.
+  double max_sample_distance = 0.0;
+  std::string x_child_frame;            ///< the child of the stored X edge; "" = see CalibrateHandEye.srv
+  bool store = false;
+  bool force = false;
+};
+/// Nearest sample or reading allowed from a hand-eye pose's stamp (s): within one frame of a 30 Hz tracker.
+constexpr double kHandEyeMaxSampleDistance = 0.035;
+struct HandEyeReply {
+  HandEyeResult result;
+  std::vector<std::string> refused;  ///< poses left out before the fit, each with its reason
+  std::string x_child_frame;         ///< the child of the X edge (stored or not)
+  bool stored = false;
   std::string message;
 };
 

@@ -71,6 +71,12 @@ struct BodyHealth {
   double fit_error = -1.0;                     ///< latest marker-fit residual (m; -1: none)
   double fle_used = 0.0;                       ///< FLE behind the covariance (m; markers model)
   std::string last_rejection;
+  std::string device;                          ///< its clock (scene `devices:`)
+  /// Receive time minus corrected stamp of the recent accepted samples (s; -1: none): the latency the tracker's
+  /// clock model leaves (transport plus an offset not calibrated yet).
+  double latency_p50 = -1.0, latency_p99 = -1.0;
+  double speed = 0.0;                          ///< m/s, the body's velocity estimate (motion.h; filled by the caller)
+  double angular_speed = 0.0;                  ///< rad/s, likewise
 };
 
 class TrackedBody {
@@ -82,8 +88,10 @@ class TrackedBody {
   const TrackedBodyConfig& config() const { return config_; }
 
   /// Applies the rules and inserts the sample (or the lost report) into the graph. On Accepted, `pose` (if given)
-  /// receives T_tracker_body in metres.
-  SampleOutcome ingest(FrameGraph& graph, const TrackerMessage& message, RigidPose* pose = nullptr);
+  /// receives T_tracker_body in metres. time_sigma (s): the sample's time uncertainty (its device's clock model),
+  /// whose motion term its covariance gets (motion.h). The message's stamp is already graph time.
+  SampleOutcome ingest(FrameGraph& graph, const TrackerMessage& message, RigidPose* pose = nullptr,
+                       double time_sigma = 0.0);
 
   /// A message the ROS layer refused before the rules (a TransformStamped for another child_frame_id, a PoseArray
   /// without the body's index): counted as received and rejected with the reason.
@@ -120,6 +128,8 @@ class TrackedBody {
   std::string last_rejection_;
   std::array<Stamp, 64> recent_{};  // ring of accepted stamps for the rate
   std::size_t recent_count_ = 0, recent_head_ = 0;
+  std::array<float, 1024> latency_{};  // ring of receive - stamp of accepted samples (s)
+  std::size_t latency_count_ = 0, latency_head_ = 0;
 };
 
 }  // namespace surgnav

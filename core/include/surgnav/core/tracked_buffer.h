@@ -26,6 +26,7 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <mutex>
 #include <shared_mutex>
 #include <optional>
@@ -144,6 +145,31 @@ class TimeBuffer {
     if (count_ == 0) return false;
     out = at(count_ - 1).stamp;
     return true;
+  }
+
+  /// Copies the newest min(k, size) samples into out, oldest first; returns how many.
+  std::size_t tail(std::size_t k, Sample* out) const {
+    std::shared_lock<std::shared_mutex> lock(mutex_);
+    const std::size_t n = std::min(k, count_);
+    for (std::size_t i = 0; i < n; ++i) out[i] = at(count_ - n + i);
+    return n;
+  }
+
+  /// The time from t to the nearest sample (s; infinity when empty).
+  double nearestDistance(Stamp t) const {
+    std::shared_lock<std::shared_mutex> lock(mutex_);
+    if (count_ == 0) return std::numeric_limits<double>::infinity();
+    const std::size_t k = lowerBound(t);
+    double d = std::numeric_limits<double>::infinity();
+    if (k < count_) d = at(k).stamp - t;
+    if (k > 0) d = std::min(d, t - at(k - 1).stamp);
+    return d;
+  }
+
+  /// Moves every sample by `seconds` (a device's clock offset changed: the buffer stays on the graph's clock).
+  void shift(double seconds) {
+    std::unique_lock<std::shared_mutex> lock(mutex_);
+    for (std::size_t i = 0; i < count_; ++i) at(i).stamp += seconds;
   }
 
   /// A copy of the newest sample (false when empty).
@@ -320,8 +346,11 @@ struct TrackedSample {
   bool valid = false;              ///< false: the tracker reported the body lost
   RigidPose pose;                  ///< T_tracker_body (m)
   Quat q = Quat::Identity();       ///< pose.R as a unit quaternion, kept for the slerp
-  Mat6 covariance = Mat6::Zero();  ///< message convention
+  Mat6 covariance = Mat6::Zero();  ///< message convention, the motion term included (motion.h)
+  Vec6 noise = Vec6::Zero();       ///< the diagonal of the covariance without the motion term (the velocity fit's)
 };
+
+struct VelocityEstimate;  // motion.h
 
 /// The time buffer of a tracked edge with the pose interpolation: translation linear, rotation slerp, and the
 /// message-convention covariance and bounds interpolated linearly, Sigma = (1-s) Sigma0 + s Sigma1,
@@ -338,8 +367,14 @@ class TrackedPoseBuffer {
   void reconfigure(const TrackedEdgeConfig& config);
   const TrackedEdgeConfig& config() const { return config_; }
 
-  /// A sample whose covariance the caller has validated (or a lost report).
-  InsertResult insert(const TrackedSample& s) { return buffer_.insert(s); }
+  /// A sample whose covariance the caller has validated (or a lost report). time_sigma (s) > 0: the sample's
+  /// time uncertainty; its covariance gets the motion term sigma_t^2 (V V^T + Sigma_V) of the body's velocity from
+  /// this sample and the ones before it (motion.h).
+  InsertResult insert(const TrackedSample& s, double time_sigma = 0.0);
+  /// The body's velocity from its newest samples (motion.h).
+  VelocityEstimate velocity() const;
+  /// Moves every sample by `seconds` (TimeBuffer::shift).
+  void shift(double seconds) { buffer_.shift(seconds); }
   void clear() { buffer_.clear(); }
 
   /// True when `C` equals the last covariance that passed validation on this edge (trackers resend one).
