@@ -145,6 +145,18 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& h) {
   return status;
 }
 
+surgnav::ImageGeometry toImageGeometry(const StaticEdge& edge, const ros::Time& stamp) {
+  surgnav::ImageGeometry g;
+  g.header.frame_id = edge.child;
+  g.header.stamp = stamp;
+  g.parent_frame = edge.parent;
+  const ImageSpec& s = *edge.image;
+  g.pixel_spacing = {s.pixel_spacing.x(), s.pixel_spacing.y()};
+  g.pixel_spacing_sigma = {s.pixel_spacing_sigma.x(), s.pixel_spacing_sigma.y()};
+  g.elevation_sigma = s.elevation_sigma;
+  return g;
+}
+
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CalibrationHealth& h) {
   diagnostic_msgs::DiagnosticStatus status;
   status.name = "surgnav: calibration";

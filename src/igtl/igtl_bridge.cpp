@@ -147,6 +147,7 @@ void IgtlBridge::initialize() {
   error_bounds_sub_ = nh_.subscribe("/" + node + "/error_bounds", 100, &IgtlBridge::onErrorBound, this,
                                     ros::TransportHints().tcpNoDelay());
   tf_static_sub_ = nh_.subscribe("/tf_static", 10, &IgtlBridge::onTfStatic, this);
+  image_geometry_sub_ = nh_.subscribe("/" + node + "/image_geometry", 10, &IgtlBridge::onImageGeometry, this);
 }
 
 void IgtlBridge::startServer(const IgtlServer::Options& options) {
@@ -193,30 +194,66 @@ void IgtlBridge::onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg) {
   for (const geometry_msgs::TransformStamped& t : msg->transforms) {
     const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
     const std::string key = parent + "\n" + child;
+    static_edges_[child] = t;
     const auto previous = sent_static_.find(key);
     if (previous != sent_static_.end() && same(previous->second, t.transform)) continue;
-    const std::string device = igtlCamelCase(child) + "To" + igtlCamelCase(parent);
     std::string problem;
-    if (!isValidIgtlDeviceName(device)) {
-      problem = "its OpenIGTLink name '" + device + "' has " + std::to_string(device.size()) + " characters (max 20)";
-    } else if (!allFinite(t.transform)) {
-      problem = "it is not finite";
-    } else {
-      for (const auto& w : watches_) {
-        if (w.second.device == device || w.second.error_device == device) problem = "watch '" + w.first + "' uses '" + device + "'";
-      }
-    }
-    if (!problem.empty()) {
+    if (!sendStatic(t, problem)) {
       if (warned_.insert("edge " + key).second) {
         ROS_WARN_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " not sent: " << problem);
       }
       continue;
     }
     sent_static_[key] = t.transform;
-    server_->sendTransform(device, toRigid(t.transform), toIgtlStamp(t.header.stamp), true);
-    ROS_INFO_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " sent as TRANSFORM '" << device
-                                                        << "' (latched for new clients)");
   }
+}
+
+void IgtlBridge::onImageGeometry(const ImageGeometries::ConstPtr& msg) {
+  for (const ImageGeometry& g : msg->images) {
+    const std::string frame = stripSlash(g.header.frame_id);
+    const auto old = images_.find(frame);
+    if (old != images_.end() && old->second.pixel_spacing == g.pixel_spacing) continue;
+    images_[frame] = g;
+    // The image edge goes out again with its new scale.
+    const auto edge = static_edges_.find(frame);
+    std::string problem;
+    if (edge != static_edges_.end() && !sendStatic(edge->second, problem)) {
+      ROS_WARN_STREAM("surgnav_igtl_bridge: image edge of " << frame << " not sent: " << problem);
+    }
+  }
+}
+
+bool IgtlBridge::sendStatic(const geometry_msgs::TransformStamped& t, std::string& problem) {
+  const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
+  const std::string device = igtlCamelCase(child) + "To" + igtlCamelCase(parent);
+  if (!isValidIgtlDeviceName(device)) {
+    problem = "its OpenIGTLink name '" + device + "' has " + std::to_string(device.size()) + " characters (max 20)";
+    return false;
+  }
+  if (!allFinite(t.transform)) {
+    problem = "it is not finite";
+    return false;
+  }
+  for (const auto& w : watches_) {
+    if (w.second.device == device || w.second.error_device == device) {
+      problem = "watch '" + w.first + "' uses '" + device + "'";
+      return false;
+    }
+  }
+  IgtlRigid T = toRigid(t.transform);
+  const auto image = images_.find(child);
+  if (image != images_.end()) {
+    // PLUS's ImageToProbe: pixels to mm, the pixel scale in the 3x3 block (the out-of-plane axis at the mean).
+    const double sx = image->second.pixel_spacing[0], sy = image->second.pixel_spacing[1];
+    const double scale[3] = {sx * 1e3, sy * 1e3, 0.5 * (sx + sy) * 1e3};  // mm/pixel
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) T.rotation[3 * r + c] *= scale[c];
+  }
+  server_->sendTransform(device, T, toIgtlStamp(t.header.stamp), true);
+  ROS_INFO_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " sent as TRANSFORM '" << device
+                                                      << "'" << (image != images_.end() ? " with its pixel scale" : "")
+                                                      << " (latched for new clients)");
+  return true;
 }
 
 void IgtlBridge::onPoints(const IgtlPointList& list) {

@@ -8,6 +8,7 @@
 #include <visualization_msgs/MarkerArray.h>
 
 #include "surgnav/Consistency.h"
+#include "surgnav/ImageGeometries.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/ros/conversions.h"
 
@@ -65,6 +66,7 @@ void NavigationNode::advertise(std::size_t watches) {
   diagnostics_publisher_ = nh_.advertise<diagnostic_msgs::DiagnosticArray>("/diagnostics", 10);
   consistency_publisher_ = pnh_.advertise<Consistency>("consistency", 100);
   tf_publisher_ = nh_.advertise<tf2_msgs::TFMessage>("/tf", 100);
+  image_geometry_publisher_ = pnh_.advertise<ImageGeometries>("image_geometry", 1, /*latch=*/true);
   tf_static_broadcaster_ = std::make_unique<tf2_ros::StaticTransformBroadcaster>();
 }
 

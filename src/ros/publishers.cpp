@@ -3,6 +3,7 @@
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <visualization_msgs/MarkerArray.h>
 
+#include "surgnav/ImageGeometries.h"
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/ros/conversions.h"
 #include "surgnav/ros/navigation_node.h"
@@ -52,8 +53,13 @@ void NavigationNode::staticEdgesChanged(const std::vector<StaticEdge>& edges) {
   const ros::Time stamp = ros::Time::now();
   std::vector<geometry_msgs::TransformStamped> transforms;
   transforms.reserve(edges.size());
-  for (const StaticEdge& edge : edges) transforms.push_back(ros_conv::toTransformStamped(edge, stamp));
+  ImageGeometries images;
+  for (const StaticEdge& edge : edges) {
+    transforms.push_back(ros_conv::toTransformStamped(edge, stamp));
+    if (edge.image) images.images.push_back(ros_conv::toImageGeometry(edge, stamp));
+  }
   tf_static_broadcaster_->sendTransform(transforms);
+  image_geometry_publisher_.publish(images);
 }
 
 void NavigationNode::log(LogLevel level, const std::string& text) {

@@ -337,6 +337,45 @@ TEST_F(IgtlBridgeTest, TwoClientsLatchedStaticEdgesDisconnectAndReconnect) {
   ASSERT_TRUE(next(*b, "TRANSFORM", "TipInCt"));
 }
 
+TEST_F(IgtlBridgeTest, ImageEdgeCarriesThePixelScale) {
+  // PLUS's ImageToProbe: pixels to mm, so the 3x3 block is R diag(sx, sy, (sx + sy) / 2) in mm/pixel and the
+  // translation in mm (a pixel (u, v) maps to R (sx u, sy v, 0) + t, as ~lookup with pixel: true).
+  const surgnav::SceneConfig scene = surgnav::loadSceneConfigFile(std::string(SURGNAV_SOURCE_DIR) + "/test/ros/igtl_scene.yaml");
+  const surgnav::StaticEdge* e = scene.findStaticEdge("us_image");
+  ASSERT_TRUE(e && e->image);
+  const double sx = e->image->pixel_spacing[0] * 1e3, sy = e->image->pixel_spacing[1] * 1e3;
+  auto c = connect();
+  // The edge may first go out rigid (tf_static before ~image_geometry); the latest one is the scaled one.
+  std::optional<Received> m;
+  const auto end = igtl_test::after(5.0);
+  while (igtl_test::Clock::now() < end) {
+    auto got = next(*c, "TRANSFORM", "UsImageToUsProbe", 0.5);
+    if (!got) break;
+    m = got;
+  }
+  ASSERT_TRUE(m) << "no TRANSFORM UsImageToUsProbe";
+  const Mat3 R = e->rotation();
+  const double scale[3] = {sx, sy, 0.5 * (sx + sy)};
+  for (int r = 0; r < 3; ++r) {
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(m->matrix[r][k], R(r, k) * scale[k], 1e-6) << "(" << r << ", " << k << ")";
+    EXPECT_NEAR(m->matrix[r][3], e->translation()(r) * 1e3, 1e-4) << "t[" << r << "] (mm)";
+  }
+  // A pixel through the wire's matrix lands where the node's pixel lookup puts it.
+  surgnav::LookupPose srv;
+  srv.request.target_frame = "us_probe";
+  srv.request.source_frame = "us_image";
+  srv.request.point = surgnav::ros_conv::toPointMsg(Vec3(300.0, 200.0, 0.0));
+  srv.request.pixel = true;
+  ASSERT_TRUE(ros::service::call(kNode + "/lookup", srv));
+  ASSERT_TRUE(srv.response.success) << srv.response.message;
+  for (int r = 0; r < 3; ++r) {
+    const double wire = m->matrix[r][0] * 300.0 + m->matrix[r][1] * 200.0 + m->matrix[r][3];
+    const double node = r == 0 ? srv.response.point_in_target.x : r == 1 ? srv.response.point_in_target.y
+                                                                          : srv.response.point_in_target.z;
+    EXPECT_NEAR(wire, node * 1e3, 1e-3) << "pixel (300, 200) axis " << r << " (mm)";
+  }
+}
+
 // ---- device names and the status text (no server needed)
 
 TEST(IgtlBridgeNames, DefaultNamesAreCamelCaseSourceToTarget) {

@@ -29,6 +29,20 @@ static_edges:
     translation: [0.05, 0.1, -0.02]
     quaternion: [0.5, 0.5, 0.5, 0.5]
     sigmas: [0.001, 0.001, 0.001, 0.002, 0.002, 0.002]
+  # An ultrasound image edge: its TRANSFORM UsImageToUsProbe carries the pixel scale (PLUS's ImageToProbe).
+  - parent: tracker
+    child: us_probe
+    translation: [0.2, 0.0, -1.0]
+    sigmas: [0.001, 0.001, 0.001, 0.002, 0.002, 0.002]
+  - parent: us_probe
+    child: us_image
+    translation: [0.0, 0.025, -0.10]
+    rpy: [-1.5707963267948966, 0.0, 0.3]
+    sigmas: [0.003, 0.003, 0.003, 0.03, 0.03, 0.03]
+    image:
+      pixel_spacing: [8.0e-5, 1.2e-4]
+      pixel_spacing_sigma: [3.0e-6, 5.0e-6]
+      elevation_sigma: 0.0005
 
 watches:
   - name: pointer_tip_in_ct       # TRANSFORM TipInCt, STRING TipInCtError

@@ -9,7 +9,9 @@
 //   "status=<STATUS> message=<the ErrorBound's message>";
 //   both at most `rate` Hz per watch, a change of validity or status always at once;
 // - every static edge of /tf_static, on change and to every client that connects later (latched), as the
-//   TRANSFORM <Child>To<Parent> (T_parent_child, mm), e.g. CtToPatientRef;
+//   TRANSFORM <Child>To<Parent> (T_parent_child, mm), e.g. CtToPatientRef; an ultrasound image frame's edge carries
+//   its pixel scale in the matrix, as PLUS's ImageToProbe does (UsImageToUsProbe: pixels (u, v, 0, 1) to the probe
+//   in mm; columns R e_x sx, R e_y sy, R e_z (sx + sy) / 2 in mm/pixel), from the node's ~image_geometry;
 // - POINT lists from clients on ~igtl/points (surgnav/IgtlPoints, metres, frame ~points_frame).
 // Parameters (private): scene (required, the node's scene file), navigation_node (default "surgnav"),
 // igtl_port (default 18944; 0 = any free port, the bound one is set as ~bound_port), rate (Hz, > 0,
@@ -26,6 +28,7 @@
 #include <tf2_msgs/TFMessage.h>
 
 #include "surgnav/ErrorBound.h"
+#include "surgnav/ImageGeometries.h"
 #include "surgnav/core/scene_config.h"
 #include "surgnav/core/watch_rules.h"
 #include "surgnav/igtl/igtl_server.h"
@@ -62,6 +65,9 @@ class IgtlBridge {
 
   void onErrorBound(const ErrorBound::ConstPtr& msg);
   void onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg);
+  void onImageGeometry(const ImageGeometries::ConstPtr& msg);
+  /// Sends one static edge (scaled when its child is an image frame); false with `problem` when it cannot.
+  bool sendStatic(const geometry_msgs::TransformStamped& t, std::string& problem);
   void onPoints(const IgtlPointList& list);
   /// Starts the server, retrying for ~bind_timeout s while the port is taken.
   void startServer(const IgtlServer::Options& options);
@@ -72,9 +78,11 @@ class IgtlBridge {
   std::string points_frame_ = "ct";
   std::map<std::string, WatchState> watches_;             // by watch name
   std::map<std::string, geometry_msgs::Transform> sent_static_;  // by "parent\nchild"
+  std::map<std::string, geometry_msgs::TransformStamped> static_edges_;  // by child: the last of /tf_static
+  std::map<std::string, ImageGeometry> images_;                         // by image frame
   std::set<std::string> warned_;                          // one warning per unknown watch / unsendable edge
   std::unique_ptr<IgtlServer> server_;
-  ros::Subscriber error_bounds_sub_, tf_static_sub_;
+  ros::Subscriber error_bounds_sub_, tf_static_sub_, image_geometry_sub_;
   ros::Publisher points_pub_;
 };
 

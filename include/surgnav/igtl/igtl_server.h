@@ -32,7 +32,8 @@ struct IgtlStamp {
   std::uint32_t nsec = 0;
 };
 
-/// A rigid transform T_a_b (p_a = R p_b + t): R row-major, t in METRES.
+/// A transform T_a_b (p_a = R p_b + t): the 3x3 block R row-major (a rotation; for an ultrasound image, PLUS's
+/// ImageToProbe style, the rotation times the pixel scale in mm/pixel), t in METRES (sent in mm).
 struct IgtlRigid {
   std::array<double, 9> rotation{{1, 0, 0, 0, 1, 0, 0, 0, 1}};
   std::array<double, 3> translation{{0, 0, 0}};

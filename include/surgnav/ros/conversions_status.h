@@ -7,6 +7,7 @@
 
 #include "surgnav/Consistency.h"
 #include "surgnav/FrameStatus.h"
+#include "surgnav/ImageGeometry.h"
 #include "surgnav/core/calibration_store.h"
 #include "surgnav/core/consistency_check.h"
 #include "surgnav/core/frame_graph.h"
@@ -30,6 +31,9 @@ diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CheckState& state);
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const ChainHealth& health);
 /// A key/value pair for a DiagnosticStatus.
 diagnostic_msgs::KeyValue keyValue(const std::string& key, const std::string& value);
+
+/// The pixel geometry of an image edge (edge.image must be set), stamped.
+surgnav::ImageGeometry toImageGeometry(const StaticEdge& edge, const ros::Time& stamp);
 
 /// The /diagnostics status of the write path (the calibration file, the lock, skipped entries).
 diagnostic_msgs::DiagnosticStatus toDiagnosticStatus(const CalibrationHealth& health);

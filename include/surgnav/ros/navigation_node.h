@@ -77,6 +77,7 @@ class NavigationNode : public SessionListener {
   std::vector<tf2_msgs::TFMessage> body_tf_;  // per body its /tf message, frame names set once
   std::vector<ros::Subscriber> subscribers_;
   ros::Publisher error_bounds_publisher_, markers_publisher_, diagnostics_publisher_, consistency_publisher_;
+  ros::Publisher image_geometry_publisher_;  // latched ~image_geometry, every image frame's pixel geometry
   ros::Publisher tf_publisher_;  // /tf, as tf2_ros::TransformBroadcaster does, with the bodies' messages reused
   std::unique_ptr<tf2_ros::StaticTransformBroadcaster> tf_static_broadcaster_;  // under the write path's lock
   std::vector<ros::ServiceServer> services_;
