@@ -4,6 +4,7 @@
 // rejected inputs (wrong frame_id, zero quaternion) leave no trace; ~<watch>/pose and /tf agree with lookup.
 #include <atomic>
 #include <condition_variable>
+#include <cstdint>
 #include <functional>
 #include <mutex>
 #include <map>
@@ -107,7 +108,7 @@ class NodeWatch : public ::testing::Test {
     geometry_msgs::PoseStamped ptr = poseStamped("tracker", stamp, R_ptr, t_ptr);
     auto feed = [&](const std::string& body, const geometry_msgs::PoseStamped& m) {
       const auto T = asNodeReadsIt(m.pose);
-      graph_->addTrackedSample(body, stamp.toSec(), T.R, T.t);
+      graph_->addTrackedSample(body, ns(stamp), T.R, T.t);
     };
     feed("patient_ref", pr);
     switch (mode) {
@@ -120,25 +121,24 @@ class NodeWatch : public ::testing::Test {
       case PointerMode::NaN:
         ptr.pose.position.x = std::nan("");
         ptr_pub_.publish(ptr);
-        graph_->markMissing("pointer", stamp.toSec());
+        graph_->markMissing("pointer", ns(stamp));
         break;
       case PointerMode::WrongFrame:
         ptr.header.frame_id = "camera";
         ptr.pose.position.x += 0.5;  // would show in the stream if accepted
         ptr_pub_.publish(ptr);
-        rejected_stamps_.insert(stamp.toSec());
+        rejected_stamps_.insert(stamp.toNSec());
         break;
       case PointerMode::ZeroQuaternion:
         ptr.pose.orientation = geometry_msgs::Quaternion();
         ptr.pose.orientation.w = 0.0;
         ptr_pub_.publish(ptr);
-        rejected_stamps_.insert(stamp.toSec());
+        rejected_stamps_.insert(stamp.toNSec());
         break;
     }
     // patient_ref after the pointer: the watch is evaluated once both have this stamp.
     pr_pub_.publish(pr);
-    published_stamps_.insert(stamp.toSec());
-    published_times_[stamp.toSec()] = stamp;
+    published_stamps_.insert(stamp.toNSec());
   }
 
   /// Publishes cycles at 50 Hz for `duration` s; `mode_of(i)` gives the pointer's mode at cycle i.
@@ -154,17 +154,11 @@ class NodeWatch : public ::testing::Test {
     return last;
   }
 
-  // The node carries stamps as double seconds (surgnav::Stamp): at epoch times that is ~0.2 us resolution,
-  // so stamps are compared within 1 us, and the reference graph is queried at the published stamp.
-  static bool same(const ros::Time& a, const ros::Time& b) { return std::abs((a - b).toSec()) < 1e-6; }
-  static bool near(const std::set<double>& stamps, const ros::Time& t) {
-    const auto it = stamps.lower_bound(t.toSec() - 1e-6);
-    return it != stamps.end() && std::abs(*it - t.toSec()) < 1e-6;
-  }
-  double snap(const ros::Time& t) const {
-    const auto it = published_stamps_.lower_bound(t.toSec() - 1e-6);
-    return it != published_stamps_.end() && std::abs(*it - t.toSec()) < 1e-6 ? *it : t.toSec();
-  }
+  // The node carries stamps as integer nanoseconds (surgnav::Stamp) from the tracker message to the ErrorBound:
+  // stamps are compared for equality, and the reference graph is fed and queried at the same nanoseconds.
+  static surgnav::Stamp ns(const ros::Time& t) { return surgnav::Stamp::fromNs(static_cast<std::int64_t>(t.toNSec())); }
+  static bool same(const ros::Time& a, const ros::Time& b) { return a.toNSec() == b.toNSec(); }
+  static bool published(const std::set<std::uint64_t>& stamps, const ros::Time& t) { return stamps.count(t.toNSec()) > 0; }
 
   static std::string describe(const std::vector<Received>& v) {
     std::ostringstream o;
@@ -185,7 +179,7 @@ class NodeWatch : public ::testing::Test {
     EXPECT_EQ(m.target_frame, "ct");
     EXPECT_EQ(m.source_frame, "pointer_tip");
     const surgnav::LookupResult r =
-        graph_->tryLookup("ct", "pointer_tip", snap(m.header.stamp), watch_.point, watch_.confidence);
+        graph_->tryLookup("ct", "pointer_tip", ns(m.header.stamp), watch_.point, watch_.confidence);
     ASSERT_TRUE(r.ok()) << r.message;
     const surgnav::UncertainTransform& T = r.T_target_source;
     expectTransformNear(m.transform, T.rotation(), T.translation(), 1e-9, "ErrorBound transform");
@@ -212,8 +206,7 @@ class NodeWatch : public ::testing::Test {
   std::condition_variable cv_;
   std::vector<Received> bounds_;
   std::vector<geometry_msgs::PoseWithCovarianceStamped> poses_;
-  std::set<double> published_stamps_, rejected_stamps_;
-  std::map<double, ros::Time> published_times_;  // exact (ns) stamps of the published cycles
+  std::set<std::uint64_t> published_stamps_, rejected_stamps_;  // ns
   ros::Time t0_ = ros::Time::now();
 };
 
@@ -234,7 +227,8 @@ TEST_F(NodeWatch, StreamFollowsTrackerAndReportsStaleMissing) {
   for (const auto& b : phase1) {
     if (!b.msg.valid) continue;  // before the first pair arrived the chain may be NO_DATA
     ++valid1;
-    EXPECT_TRUE(near(published_stamps_, b.msg.header.stamp)) << "ErrorBound at an unpublished stamp";
+    EXPECT_TRUE(published(published_stamps_, b.msg.header.stamp))
+        << "ErrorBound at " << b.msg.header.stamp << ", not the nanosecond stamp of a tracker message";
     expectMatchesCore(b.msg);
   }
   EXPECT_GE(valid1, 30u) << "the stream does not follow the 50 Hz tracker";  // ~50 published; slack for a loaded CI
@@ -347,13 +341,13 @@ TEST_F(NodeWatch, StreamFollowsTrackerAndReportsStaleMissing) {
   EXPECT_NEAR((rotationOf(pose.pose.pose.orientation) - R_lookup).cwiseAbs().maxCoeff(), 0.0, 1e-9);
   for (int i = 0; i < 36; ++i) EXPECT_NEAR(pose.pose.covariance[i], srv.response.covariance[i], 1e-15) << i;
   // Lookup at a past stamp equals the core too.
-  const surgnav::LookupResult r = graph_->tryLookup("ct", "pointer_tip", snap(probe));
+  const surgnav::LookupResult r = graph_->tryLookup("ct", "pointer_tip", ns(probe));
   ASSERT_TRUE(r.ok()) << r.message;
   expectLookupEquals(srv.response, r.T_target_source, Vec3::Zero(), 0.95);
 
   // tf2 keeps nanosecond stamps: query it at the published stamp itself.
-  ASSERT_TRUE(published_times_.count(snap(probe)));
-  const ros::Time probe_ns = published_times_[snap(probe)];
+  ASSERT_TRUE(published(published_stamps_, probe));
+  const ros::Time probe_ns = probe;
   std::string tf_error;
   ASSERT_TRUE(tf_buffer.canTransform("ct", "pointer_tip", probe_ns, ros::Duration(3.0), &tf_error)) << tf_error;
   const geometry_msgs::TransformStamped tf = tf_buffer.lookupTransform("ct", "pointer_tip", probe_ns);

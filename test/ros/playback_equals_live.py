@@ -201,6 +201,12 @@ def read_error_bounds(bag_path):
     return out
 
 
+def tracker_stamps(bag_path):
+    """The header stamps (ns) of every tracker message in a bag."""
+    with rosbag.Bag(bag_path) as bag:
+        return set(m.header.stamp.to_nsec() for _, m, _ in bag.read_messages(topics=TRACKER_TOPICS))
+
+
 def ok_by_stamp(msgs):
     """{stamp ns: message} of the OK messages; a stamp published twice must carry the same figures."""
     d = {}
@@ -360,13 +366,20 @@ class PlaybackEqualsLive(unittest.TestCase):
         for t in TRACKER_TOPICS:
             self.assertGreater(counts[t], 0.8 * 60 * DURATION * 0.9, '%s: too few samples recorded' % t)
         live = read_error_bounds(self.live_bag)
+        samples = tracker_stamps(self.live_bag)
         for w in WATCHES:
             ok = ok_by_stamp(live[w])
             self.assertGreater(len(ok), 0.7 * 60 * DURATION, '%s: too few valid ErrorBounds live' % w)
+            # Stamps are integer nanoseconds from the driver's header to the ErrorBound: each valid bound's stamp
+            # IS a tracker message's stamp, to the nanosecond (no float seconds in between).
+            foreign = sorted(k for k in ok if k not in samples)
+            self.assertEqual(foreign, [], '%s: valid ErrorBounds at stamps no tracker message carries (ns): %s'
+                             % (w, foreign[:10]))
 
     def test_2_replay_equals_live(self):
         live = read_error_bounds(self.live_bag)
         replay = read_error_bounds(self.replay_bag)
+        samples = tracker_stamps(self.live_bag)
         for w in WATCHES:
             ref, cand = ok_by_stamp(live[w]), ok_by_stamp(replay[w])
             n, matched, worst, missing, extra = compare(ref, cand, 'replay vs live')
@@ -376,6 +389,9 @@ class PlaybackEqualsLive(unittest.TestCase):
                 'live OK absent from replay: %d %s; replay OK absent from live: %d, inside a live STALE gap: %d'
                 % (w, len(live[w]), n, len(replay[w]), len(cand), matched, worst, statuses, len(missing),
                    [k * 1e-9 for k in missing[:5]], len(extra), len(excuse)))
+            foreign = sorted(k for k in cand if k not in samples)
+            self.assertEqual(foreign, [], '%s: replayed valid ErrorBounds at stamps no tracker message carries (ns): %s'
+                             % (w, foreign[:10]))
             unexplained = sorted(set(extra) - set(excuse))
             self.assertEqual(unexplained, [], '%s: OK replay messages absent from live (and not in a live STALE gap) '
                              'at stamps %s' % (w, [k * 1e-9 for k in unexplained[:10]]))
