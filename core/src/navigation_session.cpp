@@ -92,6 +92,13 @@ void NavigationSession::start() {
         break;
     }
   }
+  // A bound without a time model leaves out the error of a moving tool's stamp: say so, once, by device.
+  for (const auto& d : devices_) {
+    if ((d->bodies.empty() && d->chains.empty()) || d->timeSigma() > 0.0) continue;
+    listener_.log(LogLevel::Warn, "device '" + d->name() +
+                                      "' has no time model (clock_offset_sigma = stamp_jitter = 0): its bounds assume "
+                                      "exact stamps and grow with nothing while its tools move (doc/time.md)");
+  }
   std::vector<StaticEdge> edges;
   for (StaticEdge& e : graph_->staticEdges())
     if (!e.placeholder) edges.push_back(std::move(e));

@@ -2,6 +2,7 @@
 // us_calibration.h) and the robot's hand-eye (~calibrate_hand_eye, hand_eye.h). Poses given by stamp are looked up
 // in the graph with the time rules; a pose the rules refuse (stale, missing, a gap, leaning on interpolation) is
 // left out with its reason, never used. A stored result goes through the write path.
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -9,6 +10,8 @@
 #include "surgnav/core/format.h"
 #include "surgnav/core/frame_name.h"
 #include "surgnav/core/navigation_session.h"
+#include "surgnav/core/rotation.h"
+#include "surgnav/core/uncertain_transform.h"
 #include "session_checks.h"
 
 namespace surgnav {
@@ -25,6 +28,28 @@ void requireSameSize(std::size_t n, std::size_t m, const std::string& a, const s
 
 /// The 6x6 block of a 8x8 (or larger) matrix.
 Mat6 rigidBlock(const Eigen::Matrix<double, 8, 8>& C) { return C.topLeftCorner<6, 6>(); }
+
+/// Sum over the inlier poses of e_i^T C_i^-1 e_i: e_i = [log R_Ei; t_Ei] of E_i = (A_i X)^-1 (Y B_i) in the target
+/// frame, C_i = Sigma_B + Ad(X^-1) Sigma_A Ad(X^-1)^T (hand_eye.h: a right perturbation of B_i enters e_i as
+/// itself, one of A_i through Ad(X^-1)). The stated covariances include the robot's fixed errors (joint origins),
+/// which the fit partly absorbs into X and Y: the statistic can only err towards accepting. A floor of 1e-20
+/// (0.1 nm, 0.1 nrad) keeps a zero stated error finite: any real residual then contradicts it.
+double handEyePlausibility(const HandEyeProblem& p, const HandEyeResult& r, const std::vector<Mat6>& stated_a,
+                           const std::vector<Mat6>& stated_b) {
+  const RigidPose X = r.hand_to_target.pose(), Y = r.base_to_sensor.pose();
+  const RigidPose X_inv = X.inverse();
+  const Mat6 Ad = adjoint(X_inv.R, X_inv.t);
+  double sum = 0.0;
+  for (std::size_t i = 0; i < p.hand_poses.size(); ++i) {
+    if (std::binary_search(r.outliers.begin(), r.outliers.end(), i)) continue;
+    const RigidPose E = (p.hand_poses[i] * X).inverse() * (Y * p.sensor_poses[i]);
+    Vec6 e;
+    e << logSO3(E.R), E.t;
+    const Mat6 C = stated_b[i] + Ad * stated_a[i] * Ad.transpose() + 1e-20 * Mat6::Identity();
+    sum += e.dot(C.ldlt().solve(e));
+  }
+  return sum;
+}
 
 }  // namespace
 
@@ -140,6 +165,7 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
   HandEyeProblem problem;
   problem.rotation_weight = req.rotation_weight == 0.0 ? 0.1 : req.rotation_weight;
   HandEyeReply reply;
+  std::vector<Mat6> stated_a, stated_b;  // by stamp: each pose's covariances (internal convention, child frame)
   const std::size_t n = by_stamp ? req.stamps.size() : req.hand_poses.size();
   for (std::size_t i = 0; i < n; ++i) {
     if (!by_stamp) {
@@ -171,6 +197,8 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
     }
     problem.hand_poses.push_back(a.T_target_source.pose());
     problem.sensor_poses.push_back(b.T_target_source.pose());
+    stated_a.push_back(a.T_target_source.covariance());
+    stated_b.push_back(b.T_target_source.covariance());
   }
   const std::string what = "calibrate_hand_eye '" + req.hand_frame + "' -> '" + req.target_frame + "', '" +
                            req.base_frame + "' in '" + req.sensor_frame + "'";
@@ -183,6 +211,11 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
                                                                  (reply.refused.size() > 1 ? ", ..." : "") + ")"));
   }
   const HandEyeResult& r = reply.result;
+  if (by_stamp) {
+    const std::size_t used = problem.hand_poses.size() - r.outliers.size();
+    reply.plausibility = handEyePlausibility(problem, r, stated_a, stated_b);
+    reply.plausibility_limit = chi2invAnyDof(0.999, std::max(1, 6 * static_cast<int>(used) - 12));
+  }
   // The X edge's child: a tracked target already has its tracker as parent (CalibrateHandEye.srv).
   reply.x_child_frame = !req.x_child_frame.empty() ? req.x_child_frame
                         : graph_->hasFrame(req.target_frame) && graph_->edgeKind(req.target_frame) == EdgeKind::Tracked
@@ -195,8 +228,21 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
       << " poses (" << r.outliers.size() << " outliers";
   if (!reply.refused.empty()) msg << ", " << reply.refused.size() << " refused by their stamps";
   msg << "), rotation spread " << r.rotation_spread * 180.0 / M_PI << " deg";
+  if (reply.plausibility >= 0.0) {
+    msg << ", residuals against the stated errors " << reply.plausibility << " (limit " << reply.plausibility_limit << ")";
+  }
   for (const std::string& w : r.warnings) msg << "; warning: " << w;
   if (req.store) {
+    if (reply.plausibility > reply.plausibility_limit && !req.force) {
+      std::ostringstream e;
+      e.precision(4);
+      e << what << ": not stored: the residuals contradict the marker's and the robot's stated errors (sum of "
+        << "whitened squared residuals " << reply.plausibility << " > chi2inv(0.999, "
+        << 6 * static_cast<int>(problem.hand_poses.size() - r.outliers.size()) - 12 << ") = " << reply.plausibility_limit
+        << ", residuals " << r.rotation_residual_rms * 180.0 / M_PI << " deg / " << r.translation_residual_rms * 1e3
+        << " mm RMS); check the marker's error model, the joint errors and the device clocks, or store with force";
+      throw InvalidInputError(e.str());
+    }
     // Y is stored as the parent edge of the base: sensor -> base, T_sensor_base = Y^-1.
     const std::string base_parent = graph_->hasFrame(req.base_frame) ? graph_->parentOf(req.base_frame) : "";
     if (base_parent != req.sensor_frame) {
@@ -204,8 +250,9 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
                               req.base_frame + "', but '" + req.base_frame + "' hangs off '" + base_parent +
                               "' (declare the robot's attachment under the tracker, a placeholder until calibrated)");
     }
-    const Provenance provenance = session_checks::provenanceNow(
+    Provenance provenance = session_checks::provenanceNow(
         "hand_eye", static_cast<int64_t>(problem.hand_poses.size() - r.outliers.size()), r.translation_residual_rms);
+    if (reply.plausibility > reply.plausibility_limit) provenance.note = "stored with force (implausible residuals)";
     const UncertainTransform Y_inv = r.base_to_sensor.inverse();
     const std::vector<WriteRequest> writes = {
         WriteRequest{"calibrate_hand_eye", caller, StaticEdge(req.hand_frame, reply.x_child_frame, r.hand_to_target, provenance), true},

@@ -286,6 +286,50 @@ TEST(HandEye, ConfidenceRegionsCoverTheTruthOverSeeds) {
   EXPECT_LT(y10, 0.97);
 }
 
+TEST(HandEye, PredictedPrecisionFallsAsOneOverRootNAndWithTheRotationSpread) {
+  // doc/robot.md's table: the predicted standard deviations of X and Y (RMS over the three axes, the mean over 20
+  // seeded sets) as a function of the number of poses and of the hand rotations' range, with the tracker at
+  // 1 mrad / 0.3 mm and the robot at 0.2 mrad / 0.1 mm per pose.
+  const int poses[] = {6, 10, 20, 40};
+  const double ranges[] = {10.0, 20.0, 30.0, 45.0};  // deg, +- about each axis
+  double sd_xt[4][4], sd_yt[4][4];
+  std::printf("[hand-eye precision] poses x range: predicted RMS sd of X (mm, deg) | Y (mm, deg), spread (deg)\n");
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      std::mt19937 g(500 + 10 * i + j);
+      double xt = 0.0, xr = 0.0, yt = 0.0, yr = 0.0, spread = 0.0;
+      const int sets = 20;
+      for (int k = 0; k < sets; ++k) {
+        const Scene sc = makeScene(g, poses[i], ranges[j] * kDeg);
+        HandEyeProblem p = noisyProblem(sc, isotropicNoise(1e-3, 0.3e-3, 2e-4, 0.1e-3), gaussian(g, 12 * poses[i]));
+        p.min_rotation_spread = 1.0 * kDeg;  // the table goes below the default gate
+        p.reject_outliers = false;           // clean Gaussian sets: the table is about precision
+        const HandEyeResult r = calibrateHandEye(p);
+        const Mat6 cx = r.hand_to_target.messageCovariance(), cy = r.base_to_sensor.messageCovariance();
+        xt += std::sqrt(cx.topLeftCorner<3, 3>().trace() / 3.0);
+        xr += std::sqrt(cx.bottomRightCorner<3, 3>().trace() / 3.0);
+        yt += std::sqrt(cy.topLeftCorner<3, 3>().trace() / 3.0);
+        yr += std::sqrt(cy.bottomRightCorner<3, 3>().trace() / 3.0);
+        spread += r.rotation_spread;
+      }
+      sd_xt[i][j] = 1e3 * xt / sets;
+      sd_yt[i][j] = 1e3 * yt / sets;
+      std::printf("  N %2d, +-%2.0f deg: X %.3f mm %.4f deg | Y %.3f mm %.4f deg, spread %.1f deg\n", poses[i], ranges[j],
+                  sd_xt[i][j], xr / sets / kDeg, sd_yt[i][j], yr / sets / kDeg, spread / sets / kDeg);
+    }
+  }
+  for (int j = 0; j < 4; ++j) {
+    // Four times the poses: half the standard deviation (within the scatter of 20 sets).
+    EXPECT_NEAR(sd_xt[3][j] / sd_xt[1][j], 0.5, 0.1) << ranges[j];
+    EXPECT_NEAR(sd_yt[3][j] / sd_yt[1][j], 0.5, 0.1) << ranges[j];
+  }
+  for (int i = 0; i < 4; ++i) {
+    // A narrow fan leaves X's translation poorly determined: its lever arm is what separates X from Y.
+    EXPECT_GT(sd_xt[i][0], 2.0 * sd_xt[i][3]) << poses[i];
+    for (int j = 0; j + 1 < 4; ++j) EXPECT_GT(sd_xt[i][j], sd_xt[i][j + 1]) << poses[i] << " " << ranges[j];
+  }
+}
+
 // A realistic noisy set (tracker 1 mrad / 0.3 mm, robot 0.2 mrad / 0.1 mm).
 HandEyeProblem noisy(const Scene& s, std::mt19937& g) {
   return noisyProblem(s, isotropicNoise(1e-3, 0.3e-3, 2e-4, 0.1e-3), gaussian(g, 12 * static_cast<int>(s.A.size())));

@@ -15,16 +15,17 @@ using namespace surgnav::session_test;
 
 namespace {
 
-std::string robotScene() {
+/// The marker's stated error: by default what the fixture's noise is (0.2 mm, 1 mrad).
+std::string robotScene(const std::string& marker_sigmas = "[2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]") {
   return std::string(R"(
 frames: [tracker]
 tracked_bodies:
   - {frame: arm_marker, parent: tracker, topic: /marker, max_age: 0.1,
-     error_model: {type: fixed, sigmas: [2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]}}
+     error_model: {type: fixed, sigmas: )") + marker_sigmas + R"(}}
 kinematic_chains:
   - name: arm
     parent: tracker
-    urdf_file: )") + SURGNAV_SOURCE_DIR + R"(/config/urdf/surgnav_arm6.urdf
+    urdf_file: )" + SURGNAV_SOURCE_DIR + R"(/config/urdf/surgnav_arm6.urdf
     root_link: base_link
     tip_link: probe_tip
     joint_states_topic: /arm/joint_states
@@ -42,7 +43,8 @@ const RigidPose kTrackerBase{matrixFromRpy(0.02, -0.03, 3.05), Vec3(0.6, -0.15, 
 const RigidPose kToolMarker{matrixFromRpy(0.3, -0.2, 0.5), Vec3(0.02, -0.03, 0.08)};
 
 struct RobotFixture {
-  explicit RobotFixture(const std::string& path) : session(parseSceneConfig(robotScene(), "robot scene"), path, rec) {
+  explicit RobotFixture(const std::string& path, const std::string& scene = robotScene())
+      : session(parseSceneConfig(scene, "robot scene"), path, rec) {
     session.start();
   }
   /// One joint state and (unless `hide_marker`) one marker sample at t, with tracker noise on the marker.
@@ -93,6 +95,9 @@ TEST(HandEyeSession, ByStampsRecoversStoresAndRestartsAndRefusesAStaleMarker) {
       req.stamps.push_back(t);
     }
     reply = f.session.calibrateHandEye(req, "/test");
+    // The residuals agree with the stated errors (0.2 mm and 1 mrad, as the noise is): plausible.
+    EXPECT_GT(reply.plausibility, 0.0);
+    EXPECT_LT(reply.plausibility, reply.plausibility_limit);
     ASSERT_EQ(reply.refused.size(), 1u);
     EXPECT_NE(reply.refused[0].find("pose 7"), std::string::npos) << reply.refused[0];
     EXPECT_NE(reply.refused[0].find("'arm_marker'"), std::string::npos) << reply.refused[0];
@@ -152,4 +157,38 @@ TEST(HandEyeSession, RefusalsAreNamed) {
   req.sensor_poses.clear();
   req.stamps = {Stamp(1.0), Stamp(2.0), Stamp(3.0), Stamp(4.0), Stamp(5.0), Stamp(6.0)};
   refused("refused by their stamps");
+}
+
+TEST(HandEyeSession, ResidualsThatContradictTheStatedErrorsAreNotStoredUnlessForced) {
+  // The marker claims 20 um and 0.1 mrad while it measures with 0.2 mm and 1 mrad: the residuals say so.
+  TempDir dir;
+  const std::string path = dir.path + "/calibration.yaml";
+  RobotFixture f(path, robotScene("[2e-5, 2e-5, 2e-5, 1e-4, 1e-4, 1e-4]"));
+  std::mt19937 rng(22);
+  HandEyeRequest req;
+  req.base_frame = "base_link";
+  req.hand_frame = "tool0";
+  req.sensor_frame = "tracker";
+  req.target_frame = "arm_marker";
+  req.store = true;
+  for (int i = 0; i < 16; ++i) {
+    const Stamp t = Stamp(200.0 + 0.5 * i);
+    f.pose(t, configuration(rng), rng);
+    req.stamps.push_back(t);
+  }
+  try {
+    f.session.calibrateHandEye(req, "/test");
+    ADD_FAILURE() << "stored a hand-eye whose residuals contradict the stated errors";
+  } catch (const InvalidInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("contradict"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("chi2inv(0.999, 84)"), std::string::npos) << e.what();  // 6 x 16 - 12
+  }
+  EXPECT_EQ(f.session.graph().edgeKind("base_link"), EdgeKind::Placeholder);  // nothing written
+  req.force = true;
+  const HandEyeReply forced = f.session.calibrateHandEye(req, "/test");
+  EXPECT_TRUE(forced.stored);
+  EXPECT_GT(forced.plausibility, forced.plausibility_limit);
+  const CalibrationData file = loadCalibrationFile(path);
+  ASSERT_NE(file.find("base_link"), nullptr);
+  EXPECT_NE(file.find("base_link")->provenance.note.find("force"), std::string::npos);
 }

@@ -159,6 +159,10 @@ struct HandEyeRequest {
 constexpr double kHandEyeMaxSampleDistance = 0.035;
 struct HandEyeReply {
   HandEyeResult result;
+  /// Poses by stamp: sum over the inlier poses of e_i^T C_i^-1 e_i, C_i the pose's stated error (the marker's and
+  /// the chain's covariance at the stamp, seen in the target frame); -1 for offline poses (no stated error).
+  double plausibility = -1.0;
+  double plausibility_limit = 0.0;   ///< chi2inv(0.999, 6 n - 12)
   std::vector<std::string> refused;  ///< poses left out before the fit, each with its reason
   std::string x_child_frame;         ///< the child of the X edge (stored or not)
   bool stored = false;
