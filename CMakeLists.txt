@@ -222,8 +222,9 @@ endforeach()
 catkin_install_python(PROGRAMS
   scripts/convert_real_data.py scripts/demo_session.py scripts/demo_robot_session.py scripts/plus_landmark_registration.py
   scripts/igtl_latency_client.py scripts/demo_bump_session.py scripts/consistency_false_alarms.py
+  scripts/demo_motion_session.py scripts/demo_us_session.py
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 # Modules the demo and consistency scripts import from beside them (not programs).
-install(FILES scripts/demo_common.py scripts/consistency_figures.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(FILES scripts/demo_common.py scripts/consistency_figures.py scripts/sim_devices.py DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 install(DIRECTORY include/${PROJECT_NAME}/ core/include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
 install(DIRECTORY launch config doc DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})

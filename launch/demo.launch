@@ -4,7 +4,9 @@
      igtl:=true also serves 3D Slicer on port 18944 (make demo igtl=true; doc/slicer.md).
      scene:=$(find surgnav)/config/robot_us_scene.yaml is the robot demo (make demo SCENARIO=robot; doc/robot.md).
      scene:=$(find surgnav)/config/consistency_scene.yaml sim_params:=$(find surgnav)/config/bump_demo_sim.yaml is the
-     bumped-reference demo (make demo SCENARIO=bump; doc/consistency.md). -->
+     bumped-reference demo (make demo SCENARIO=bump; doc/consistency.md).
+     sim:=false starts the node alone: make demo SCENARIO=motion and SCENARIO=us (doc/time.md, doc/ultrasound.md) are
+     their own simulated devices (scripts/sim_devices.py). -->
 <launch>
   <arg name="calibration_file" default="/tmp/surgnav_demo_calibration.yaml"/>
   <arg name="rate" default="60"/>
@@ -13,6 +15,7 @@
   <arg name="igtl" default="false"/>
   <arg name="scene" default="$(find surgnav)/config/default_scene.yaml" doc="the node's and the simulator's scene"/>
   <arg name="sim_params" default="" doc="YAML file of further simulator parameters (launch/sim.launch params)"/>
+  <arg name="sim" default="true" doc="false: no surgnav_sim_tracker (the motion and ultrasound demos simulate their own devices)"/>
   <include file="$(find surgnav)/launch/navigation.launch">
     <arg name="scene" value="$(arg scene)"/>
     <arg name="calibration_file" value="$(arg calibration_file)"/>
@@ -20,7 +23,7 @@
     <arg name="igtl" value="$(arg igtl)"/>
     <arg name="output" value="log"/>
   </include>
-  <include file="$(find surgnav)/launch/sim.launch">
+  <include if="$(arg sim)" file="$(find surgnav)/launch/sim.launch">
     <arg name="scene" value="$(arg scene)"/>
     <arg name="rate" value="$(arg rate)"/>
     <arg name="seed" value="$(arg seed)"/>

@@ -141,13 +141,14 @@ def owner(path):
 def python_imports(repo):
     """{dotted module: first file that imports it} for scripts/ and test/ (relative paths)."""
     found = {}
+    scripts = {f[:-3] for f in os.listdir(os.path.join(repo, "scripts")) if f.endswith(".py")}  # importable by path
     for top in ("scripts", "test"):
         for dirpath, _, files in os.walk(os.path.join(repo, top)):
             for name in sorted(files):
                 if not name.endswith(".py"):
                     continue
                 path = os.path.join(dirpath, name)
-                local = {f[:-3] for f in os.listdir(dirpath) if f.endswith(".py")}
+                local = scripts | {f[:-3] for f in os.listdir(dirpath) if f.endswith(".py")}
                 with open(path) as f:
                     tree = ast.parse(f.read(), path)
                 for node in ast.walk(tree):

@@ -4,6 +4,10 @@
 # stopped on exit; the exit status is the session's.
 # SCENARIO=robot (make demo SCENARIO=robot): the node on config/robot_us_scene.yaml beside the simulated arm and
 # scripts/demo_robot_session.py instead (doc/robot.md).
+# SCENARIO=motion: two simulated trackers 15 ms apart, a clock calibration (config/motion_scene.yaml,
+# scripts/demo_motion_session.py; doc/time.md). SCENARIO=us: a tracked ultrasound probe calibrated on a cross-wire,
+# then a lesion navigated in pixels (config/us_scene.yaml, scripts/demo_us_session.py; doc/ultrasound.md). Both
+# sessions are their own simulated devices (scripts/sim_devices.py): the node starts without surgnav_sim_tracker.
 # SCENARIO=bump (make demo SCENARIO=bump): the consistency scene with a knocked patient reference
 # (config/consistency_scene.yaml, config/bump_demo_sim.yaml, scripts/demo_bump_session.py; doc/consistency.md).
 # SCENARIO=false_alarms (make false-alarms MINUTES=10): the consistency scene without a bump, the check armed for
@@ -18,13 +22,17 @@ case "$scenario" in
   default) session=demo_session.py; scene_arg=(); what="the session takes about two minutes" ;;
   robot) session=demo_robot_session.py; what="about 40 s of robot sweep"
          scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/robot_us_scene.yaml")") ;;
+  motion) session=demo_motion_session.py; what="about 70 s: circles, a clock calibration, circles"
+          scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/motion_scene.yaml")" sim:=false) ;;
+  us) session=demo_us_session.py; what="about 60 s: a probe calibration on a cross-wire, then a lesion"
+      scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/us_scene.yaml")" sim:=false) ;;
   bump) session=demo_bump_session.py; what="the session takes about two minutes"
         scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/consistency_scene.yaml")"
                    sim_params:="$(realpath "$(dirname "$0")/../config/bump_demo_sim.yaml")") ;;
   false_alarms) session=consistency_false_alarms.py; what="about ${MINUTES:-10} minutes"
                 session_args=(--minutes "${MINUTES:-10}")
                 scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/consistency_scene.yaml")") ;;
-  *) echo "surgnav demo: unknown SCENARIO '$scenario' (default, robot, bump or false_alarms)"; exit 2 ;;
+  *) echo "surgnav demo: unknown SCENARIO '$scenario' (default, robot, motion, us, bump or false_alarms)"; exit 2 ;;
 esac
 mkdir -p "$out"
 set +u; source "$devel_dir/setup.bash"; set -u

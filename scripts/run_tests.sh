@@ -17,9 +17,10 @@ cmake --build "$build_dir" --target run_tests -- -j1
 /usr/bin/python3 "$(dirname "$0")/check_deps.py" "$(dirname "$0")/.." "$devel_dir" --build "$build_dir" \
   --junit "$results/surgnav/check_deps.xml" || true
 bash "$(dirname "$0")/check_install.sh" "$build_dir" "$results/surgnav/install_space.xml" || true
+/usr/bin/python3 "$(dirname "$0")/../test/python/test_sim_devices.py" --junit "$results/surgnav/sim_devices.xml" || true
 bash "$(dirname "$0")/check_core_standalone.sh" "$(dirname "$0")/.." "$results/surgnav/core_standalone.xml" || true
 # A check that died without writing its result counts as failed, not as absent.
-for check in check_deps install_space core_standalone; do
+for check in check_deps install_space core_standalone sim_devices; do
   [ -f "$results/surgnav/$check.xml" ] || printf '<testsuite name="%s" tests="1"><testcase classname="%s" name="ran"><failure message="no result written"/></testcase></testsuite>\n' \
     "$check" "$check" > "$results/surgnav/$check.xml"
 done
