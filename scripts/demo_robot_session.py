@@ -1,15 +1,20 @@
 #!/usr/bin/env python3
-"""The robot demo (make demo SCENARIO=robot): surgnav_node on config/robot_us_scene.yaml beside the simulated arm.
+"""The robot demo (make demo SCENARIO=robot): surgnav_node on config/robot_hand_eye_scene.yaml beside the simulated
+arm, calibrate hand-eye, then navigate.
 
-The simulator's arm sweeps an ultrasound probe over the patient; the node knows only the URDF, the joint readings
-and the scene's error model, the simulator's true robot differs from it by errors drawn from that model (fixed
-link, base and image-calibration errors, joint noise; include/surgnav/sim/sim_robot.h). For DURATION s this
-session matches every valid ErrorBound of the two watches (the image point in the tracker and in patient_ref) with
+The simulator's arm first holds 15 poses with a tracked marker on its flange: the session takes each pose at the
+stamp the simulator announces (~robot/hand_eye_pose) and calls ~calibrate_hand_eye by stamps (store), which puts the
+robot's base in the tracker (Y) and the marker on the flange (X); both are printed against the simulator's truth
+with their Mahalanobis distance under the reply's covariance. Then the arm sweeps an ultrasound probe over the
+patient; the node knows only the URDF, the joint readings, the calibrated base and the scene's error model, the
+simulator's true robot differs from it by errors drawn from that model (fixed link and image-calibration errors,
+joint noise; include/surgnav/sim/sim_robot.h). For DURATION s this session matches every valid ErrorBound of the two watches (the image point in the tracker and in patient_ref) with
 the simulator's ground truth at the same stamp, prints the point with its 95 % bound beside the true error, then
 a summary table and a PNG of the true error against the predicted RMS and the bound.
 
-Exit status 0 only if the run worked: enough matched samples for each watch, at least 90 % of them inside the 95 %
-bound, and no rejected or lost joint state. Started by scripts/run_demo.sh (SCENARIO=robot).
+Exit status 0 only if the run worked: the calibration stored, X and Y inside their predicted covariance (d^2 below
+chi2inv(0.999, 6)), enough matched samples for each watch, at least 90 % of them inside the 95 % bound, and no
+rejected or lost joint state. Started by scripts/run_demo.sh (SCENARIO=robot).
 """
 import argparse
 import math
@@ -17,15 +22,19 @@ import os
 import sys
 import threading
 
+import numpy as np
 import rospy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
+from std_msgs.msg import Header
 
 # The sibling module demo_common: from the source directory also when run through a catkin relay script (whose own
 # directory holds relays, not the modules).
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
 import demo_common as dc  # noqa: E402
+import sim_devices as sd  # noqa: E402
 from surgnav.msg import ErrorBound  # noqa: E402
+from surgnav.srv import CalibrateHandEye  # noqa: E402
 
 NODE = dc.NODE
 SIM = dc.SIM
@@ -64,6 +73,71 @@ class Watch:
             matched.add(kk)
             self.samples.append(((k - t0) * 1e-5, distance(p, self.truth[kk]), bound, rms_))
         return set(self.truth) - matched
+
+
+CHI2_6_999 = 22.458
+
+
+def pose_from_param(v):
+    """(R, t) of [x, y, z, qx, qy, qz, qw]."""
+    return quaternion_matrix(v[3:]), np.array(v[:3])
+
+
+def quaternion_matrix(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def transform_error(tf, covariance, truth):
+    """Translation (m) and rotation (rad) of the truth from a geometry_msgs/Transform, and d^2 under its 6x6
+    covariance (message convention: [t_true - t; log(R_true R^T)])."""
+    q = tf.rotation
+    R = quaternion_matrix([q.x, q.y, q.z, q.w])
+    e = np.concatenate([truth[1] - np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
+                        sd.log_so3(truth[0] @ R.T)])
+    return np.linalg.norm(e[:3]), np.linalg.norm(e[3:]), float(e @ np.linalg.solve(np.reshape(covariance, (6, 6)), e))
+
+
+def calibrate_hand_eye():
+    """Step 1: the hand-eye poses at the simulator's stamps, ~calibrate_hand_eye (stored). Returns the table rows and
+    the problems found."""
+    n = rospy.get_param(SIM + "/robot/hand_eye_poses")
+    stamps, done = [], threading.Event()
+
+    def on_pose(h):
+        stamps.append(h.stamp)
+        if len(stamps) == n:
+            done.set()
+
+    sub = rospy.Subscriber(SIM + "/robot/hand_eye_pose", Header, on_pose, queue_size=1000)
+    print("== 1. hand-eye: the arm holds %d poses with the marker on its flange" % n, flush=True)
+    if not done.wait(n * 4.0 + 30):
+        dc.fail("the simulator announced %d of %d hand-eye poses" % (len(stamps), n))
+    sub.unregister()
+    rospy.sleep(0.2)  # the last pose's samples after its stamp reach the node
+    calibrate = rospy.ServiceProxy(NODE + "/calibrate_hand_eye", CalibrateHandEye)
+    r = calibrate(base_frame="base_link", hand_frame=rospy.get_param(SIM + "/robot/marker_link"),
+                  sensor_frame="tracker", target_frame="arm_marker", stamps=stamps, store=True)
+    if not r.success or not r.stored:
+        dc.fail("calibrate_hand_eye: " + r.message)
+    print("   " + r.message, flush=True)
+    X = pose_from_param(rospy.get_param(SIM + "/robot/true_marker_mount"))
+    Y = sd.inverse(pose_from_param(rospy.get_param(SIM + "/robot/true_base")))
+    rows, problems = [], []
+    for name, tf, cov, truth in (("X (marker on the flange)", r.hand_to_target, r.covariance_x, X),
+                                 ("Y (tracker in the base)", r.base_to_sensor, r.covariance_y, Y)):
+        dt, dr, d2 = transform_error(tf, cov, truth)
+        C = np.reshape(cov, (6, 6))
+        rows.append((name, "%.3f mm / %.3f deg from the truth (predicted RMS %.3f mm / %.3f deg), d^2 %.2f (6 dof)" %
+                     (1e3 * dt, np.degrees(dr), 1e3 * math.sqrt(np.trace(C[:3, :3])),
+                      np.degrees(math.sqrt(np.trace(C[3:, 3:]))), d2)))
+        if d2 > CHI2_6_999:
+            problems.append("%s outside its predicted covariance (d^2 %.1f > %.1f)" % (name, d2, CHI2_6_999))
+    rows.append(("hand-eye residuals", "%.3f deg / %.3f mm RMS over %d poses, %d outliers" % (
+        np.degrees(r.rotation_residual_rms), 1e3 * r.translation_residual_rms, len(r.residuals), len(r.outliers))))
+    return rows, problems
 
 
 def distance(a, b):
@@ -134,20 +208,19 @@ def main():
         if rospy.get_time() > deadline:
             dc.fail("the simulator did not set up the robot (no %s/robot/image_point)" % SIM)
         rospy.sleep(0.1)
-    base = rospy.get_param(SIM + "/robot/base_error")
     image = rospy.get_param(SIM + "/robot/image_error")
     print("== the true robot (drawn once by the simulator from the scene's sigmas)", flush=True)
-    print("   base registration error: (%s) mm, (%s) mrad" % (
-        ", ".join("%.3f" % (1e3 * v) for v in base[:3]), ", ".join("%.3f" % (1e3 * v) for v in base[3:])))
     print("   image calibration error: (%s) mm, (%s) mrad" % (
         ", ".join("%.3f" % (1e3 * v) for v in image[:3]), ", ".join("%.3f" % (1e3 * v) for v in image[3:])))
     for line in rospy.get_param(SIM + "/robot/origin_errors", []):
         f = line.split()
         print("   %s origin error: (%s) mm" % (f[0], ", ".join("%.3f" % (1e3 * float(v)) for v in f[1:4])))
 
+    hand_eye_rows, problems = calibrate_hand_eye()
+    dc.print_table(hand_eye_rows, "hand-eye against the simulator's truth")
     if not s.first_valid.wait(30):
         dc.fail("no valid ErrorBound from the node within 30 s")
-    print("== robot sweep: the ultrasound image point, 4 cm deep (%.0f s)" % args.duration, flush=True)
+    print("== 2. robot sweep: the ultrasound image point, 4 cm deep (%.0f s)" % args.duration, flush=True)
     s.recording = True
     start = rospy.get_time()
     while rospy.get_time() < start + args.duration and not rospy.is_shutdown():
@@ -156,7 +229,7 @@ def main():
     rospy.sleep(0.5)  # the last messages in flight
     s.recording = False
 
-    rows, problems = [], []
+    rows = list(hand_eye_rows)
     for name, w in s.watches.items():
         with s.lock:
             # Ground truth of the window, leaving out its last 0.2 s (their ErrorBounds may still be in flight).

@@ -64,6 +64,29 @@ void SimArmTrajectoryConfig::validate() const {
     }
   }
   if (!std::isfinite(ramp) || ramp < 0.0) throw InvalidInputError("sim arm trajectory: ramp must be finite and >= 0 s");
+  for (std::size_t k = 0; k < calibration_poses.size(); ++k) {
+    const std::string field = "calibration_poses[" + std::to_string(k) + "]";
+    length(calibration_poses[k], field.c_str());
+    requireFinite(calibration_poses[k], field.c_str());
+  }
+  if (!(std::isfinite(calibration_move) && calibration_move > 0.0 && std::isfinite(calibration_hold) &&
+        calibration_hold > 0.0)) {
+    throw InvalidInputError("sim arm trajectory: calibration_move and calibration_hold must be finite and > 0 s");
+  }
+}
+
+std::vector<std::vector<double>> SimArmTrajectoryConfig::handEyePoses(int n) {
+  // Per joint an amplitude and an irrational step: pose k offsets joint i by a_i sin(2 pi k phi_i + i), so the n
+  // poses cover each joint's range without a pattern shared between joints (rotation about every axis).
+  const double amplitude[6] = {0.2, 0.12, 0.15, 0.6, 0.6, 0.6};
+  const double step[6] = {0.6180339887, 0.4142135624, 0.7320508076, 0.2360679775, 0.3166247904, 0.6457513111};
+  std::vector<std::vector<double>> poses;
+  for (int k = 0; k < n; ++k) {
+    std::vector<double> q(6);
+    for (int i = 0; i < 6; ++i) q[i] = amplitude[i] * std::sin(kTwoPi * (k + 1) * step[i] + i);
+    poses.push_back(q);
+  }
+  return poses;
 }
 
 const std::vector<std::string>& SimArmTrajectory::jointNames() {
@@ -74,9 +97,42 @@ const std::vector<std::string>& SimArmTrajectory::jointNames() {
 
 SimArmTrajectory::SimArmTrajectory(const SimArmTrajectoryConfig& config) : config_(config) { config_.validate(); }
 
+double SimArmTrajectory::calibrationDuration() const {
+  const std::size_t n = config_.calibration_poses.size();
+  return n == 0 ? 0.0 : n * (config_.calibration_move + config_.calibration_hold) + config_.calibration_move;
+}
+
+int SimArmTrajectory::heldPose(double t) const {
+  const SimArmTrajectoryConfig& c = config_;
+  if (t < 0.0 || t >= calibrationDuration() - c.calibration_move) return -1;
+  const double slot = c.calibration_move + c.calibration_hold;
+  const int k = static_cast<int>(t / slot);
+  return t - k * slot >= c.calibration_move ? k : -1;
+}
+
 void SimArmTrajectory::sample(double t, Eigen::VectorXd& q, Eigen::VectorXd& qd) const {
   const SimArmTrajectoryConfig& c = config_;
   t = std::max(t, 0.0);
+  const std::size_t n_poses = c.calibration_poses.size();
+  if (t < calibrationDuration()) {
+    // The hand-eye poses: a quintic move from the previous pose (home before the first, home after the last).
+    const double slot = c.calibration_move + c.calibration_hold;
+    const std::size_t k = std::min(static_cast<std::size_t>(t / slot), n_poses);
+    const double tau = std::min((t - k * slot) / c.calibration_move, 1.0);
+    const double s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
+    const double ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / c.calibration_move;
+    const std::size_t n = c.home.size();
+    q.resize(n);
+    qd.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double from = k == 0 ? 0.0 : c.calibration_poses[k - 1][i];
+      const double to = k < n_poses ? c.calibration_poses[k][i] : 0.0;
+      q(i) = c.home[i] + from + s * (to - from);
+      qd(i) = tau < 1.0 ? ds * (to - from) : 0.0;
+    }
+    return;
+  }
+  t -= calibrationDuration();
   // Time warp: s' = t / r while ramping (the velocities grow linearly from rest), then 1.
   const double r = c.ramp;
   const double s = t < r ? 0.5 * t * t / r : t - 0.5 * r;

@@ -124,6 +124,7 @@ inline std::vector<std::unique_ptr<BodyOutput>> makeBodyOutputs(ros::NodeHandle&
   for (const TrackedBodyConfig& tb : scene.tracked_bodies) {
     SimBody b;
     if (!bodyFromFrameName(tb.frame, b)) {
+      if (tb.frame == kSimArmMarkerFrame) continue;  // the arm's marker: RobotOutput (robot_output.h)
       ROS_WARN("surgnav_sim_tracker: the scenario does not script tracked body '%s' (topic %s): not simulated",
                tb.frame.c_str(), tb.topic.c_str());
       continue;

@@ -14,6 +14,7 @@
 #include <geometry_msgs/PoseStamped.h>
 #include <ros/ros.h>
 #include <sensor_msgs/JointState.h>
+#include <std_msgs/Header.h>
 
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
@@ -27,13 +28,16 @@ namespace surgnav::sim_tracker {
 
 using namespace surgnav::sim;
 
-/// The simulated arm holding the ultrasound probe (sim_robot.h): its JointState and the ground truth of the image.
+/// The simulated arm holding the ultrasound probe (sim_robot.h): its JointState, the ground truth of the image, and
+/// with a tracked body 'arm_marker' in the scene the marker on its flange (for the hand-eye calibration).
 class RobotOutput {
  public:
   RobotOutput(ros::NodeHandle& nh, ros::NodeHandle& pnh, const SceneConfig& scene, const KinematicChainConfig& chain,
               unsigned seed, bool noise)
-      : robot_(chain, imageEdge(scene, chain), seed, noise), noise_rng_(noiseSeed(seed)) {
+      : robot_(chain, imageEdge(scene, chain), seed, noise, trajectoryConfig(pnh)), noise_rng_(seeded(seed, 0x10147u)),
+        marker_rng_(seeded(seed, 0x3a7cu)), noise_(noise) {
     joint_pub_ = nh.advertise<sensor_msgs::JointState>(chain.joint_states_topic, 100);
+    setUpMarker(nh, pnh, scene, chain);
     joint_msg_.name = robot_.chain().movableJointNames();
     const TrackedBodyConfig* ref = scene.findTrackedBody("patient_ref");
     with_ref_ = ref && ref->parent == chain.parent;
@@ -64,6 +68,7 @@ class RobotOutput {
   /// One sample at scenario time t (s since the start); T_parent_ref: the true patient reference pose.
   void publish(const ros::Time& stamp, double t, const RigidPose& T_parent_ref) {
     robot_.trajectory().sample(t, q_, qd_);
+    if (marker_) publishMarker(stamp, t);
     if (robot_.hasImage()) {
       const RigidPose T = robot_.imagePose(q_);
       const Vec3 p = T * point_;
@@ -85,15 +90,92 @@ class RobotOutput {
   }
 
  private:
+  // ~robot/hand_eye_poses (int, default 0): that many hand-eye poses before the sweep (sim_robot.h), each reached in
+  // ~robot/calibration_move s (default 1.5) and held ~robot/calibration_hold s (default 1.0).
+  static SimArmTrajectoryConfig trajectoryConfig(ros::NodeHandle& pnh) {
+    SimArmTrajectoryConfig c;
+    int n = 0;
+    pnh.param("robot/hand_eye_poses", n, 0);
+    if (n < 0 || n > 200) throw InvalidInputError("~robot/hand_eye_poses must be in [0, 200], got " + std::to_string(n));
+    c.calibration_poses = SimArmTrajectoryConfig::handEyePoses(n);
+    pnh.param("robot/calibration_move", c.calibration_move, c.calibration_move);
+    pnh.param("robot/calibration_hold", c.calibration_hold, c.calibration_hold);
+    return c;
+  }
+
+  // The marker: the scene's body 'arm_marker' (PoseStamped, in the chain's parent frame), on tool0 at
+  // simArmMarkerMount(), measured with its own error model (markers: FLE and refit; fixed: a Gaussian draw).
+  void setUpMarker(ros::NodeHandle& nh, ros::NodeHandle& pnh, const SceneConfig& scene, const KinematicChainConfig& chain) {
+    const TrackedBodyConfig* tb = scene.findTrackedBody(kSimArmMarkerFrame);
+    if (!tb) return;
+    if (tb->parent != chain.parent || tb->message_type != TrackerMessageType::PoseStamped) {
+      ROS_WARN("surgnav_sim_tracker: '%s' must be a PoseStamped body in '%s' to be simulated: not simulated",
+               tb->frame.c_str(), chain.parent.c_str());
+      return;
+    }
+    marker_ = *tb;
+    marker_pub_ = nh.advertise<geometry_msgs::PoseStamped>(tb->topic, 100);
+    marker_msg_.header.frame_id = tb->frame_id.empty() ? tb->parent : tb->frame_id;
+    const BodyErrorModelConfig& em = tb->error_model;
+    if (em.type == BodyErrorModelType::Markers) {
+      marker_sim_.emplace(em.markers, em.marker_covariances);
+    } else {
+      marker_cov_sqrt_ = covarianceSqrt(em.covariance);
+    }
+    hand_eye_pub_ = pnh.advertise<std_msgs::Header>("robot/hand_eye_pose", 1000, true);
+    const RigidPose base = robot_.linkPose(robot_.trajectory().position(0.0), robot_.chain().rootLink());
+    pnh.setParam("robot/true_base", poseParam(base));
+    pnh.setParam("robot/true_marker_mount", poseParam(simArmMarkerMount()));
+    pnh.setParam("robot/marker_link", kSimArmMarkerLink);
+    pnh.setParam("robot/hand_eye_poses", static_cast<int>(robot_.trajectory().config().calibration_poses.size()));
+    ROS_INFO("surgnav_sim_tracker: marker '%s' on link '%s' (%s), %zu hand-eye poses", tb->frame.c_str(),
+             kSimArmMarkerLink.c_str(), tb->topic.c_str(), robot_.trajectory().config().calibration_poses.size());
+  }
+
+  // The marker's measurement, and the stamp of each hand-eye pose (announced once, half-way into its hold).
+  void publishMarker(const ros::Time& stamp, double t) {
+    RigidPose T = robot_.linkPose(q_, kSimArmMarkerLink) * simArmMarkerMount();
+    if (noise_) {
+      if (marker_sim_) {
+        T = marker_sim_->measure(T, marker_rng_);
+      } else {
+        std::normal_distribution<double> normal(0.0, 1.0);
+        Vec6 z;
+        for (int i = 0; i < 6; ++i) z(i) = normal(marker_rng_);
+        T = perturbed(T, marker_cov_sqrt_ * z);
+      }
+    }
+    marker_msg_.header.stamp = stamp;
+    marker_msg_.pose = ros_conv::toPoseMsg(T.R, T.t / marker_->unit_scale);
+    marker_pub_.publish(marker_msg_);
+    const SimArmTrajectoryConfig& c = robot_.trajectory().config();
+    const int k = robot_.trajectory().heldPose(t);
+    const double into = t - k * (c.calibration_move + c.calibration_hold) - c.calibration_move;
+    if (k >= 0 && k == announced_ && into >= 0.5 * c.calibration_hold) {
+      std_msgs::Header h;
+      h.seq = static_cast<uint32_t>(k);
+      h.stamp = stamp;
+      h.frame_id = "hand_eye_pose";
+      hand_eye_pub_.publish(h);
+      ++announced_;
+    }
+  }
+
+  static std::vector<double> poseParam(const RigidPose& T) {
+    const Eigen::Quaterniond q(T.R);
+    return {T.t.x(), T.t.y(), T.t.z(), q.x(), q.y(), q.z(), q.w()};
+  }
+
   static const StaticEdge* imageEdge(const SceneConfig& scene, const KinematicChainConfig& chain) {
     const StaticEdge* e = scene.findStaticEdge("us_image");
     if (!e) return nullptr;
     const std::vector<std::string> links = chain.chain->linkNames();
     return std::find(links.begin(), links.end(), e->parent) == links.end() ? nullptr : e;
   }
-  // The joint noise has its own stream: the optical noise sequence of a seed is the same with or without a robot.
-  static std::mt19937 noiseSeed(unsigned seed) {
-    std::seed_seq seq{seed, 0x10147u};
+  // The joint and marker noise have their own streams: the optical noise sequence of a seed is the same with or
+  // without a robot.
+  static std::mt19937 seeded(unsigned seed, unsigned salt) {
+    std::seed_seq seq{seed, salt};
     return std::mt19937(seq);
   }
   static void setPoint(geometry_msgs::PointStamped& m, const Vec3& p) {
@@ -123,6 +205,14 @@ class RobotOutput {
 
   SimRobot robot_;
   std::mt19937 noise_rng_;
+  std::mt19937 marker_rng_;  // its own stream: the joint noise of a seed is the same with or without a marker
+  bool noise_ = true;
+  std::optional<TrackedBodyConfig> marker_;
+  std::optional<MarkerPoseSimulator> marker_sim_;
+  Mat6 marker_cov_sqrt_ = Mat6::Zero();
+  int announced_ = 0;
+  ros::Publisher marker_pub_, hand_eye_pub_;
+  geometry_msgs::PoseStamped marker_msg_;
   bool with_ref_ = false;
   Vec3 point_ = Vec3::Zero();
   Eigen::VectorXd q_, qd_;

@@ -29,6 +29,7 @@
 #include <Eigen/Core>
 
 #include "surgnav/core/kinematic_edges.h"
+#include "surgnav/core/rotation.h"
 #include "surgnav/core/static_edge.h"
 #include "surgnav/core/types.h"
 
@@ -36,6 +37,11 @@ namespace surgnav::sim {
 
 /// The chain name the scenario scripts (the scene's kinematic_chains entry).
 inline const std::string kSimArmChainName = "arm";
+/// The tracked marker on the arm's flange (hand-eye calibration, config/robot_hand_eye_scene.yaml): its frame, the
+/// link that holds it, and its true mount T_tool0_marker (what ~calibrate_hand_eye must find as X).
+inline const std::string kSimArmMarkerFrame = "arm_marker";
+inline const std::string kSimArmMarkerLink = "tool0";
+inline RigidPose simArmMarkerMount() { return RigidPose{matrixFromRpy(0.3, -0.2, 0.5), Vec3(0.02, -0.03, 0.08)}; }
 
 /// A square root L (L L^T = C) of a symmetric PSD matrix, robust for semi-definite ones (zero rows allowed).
 Mat6 covarianceSqrt(const Mat6& C);
@@ -46,6 +52,16 @@ struct SimArmTrajectoryConfig {
   std::vector<double> amplitude{0.09, 0.025, -0.04, 0.03, 0.07, 0.10};  ///< rad
   std::vector<double> period{20.0, 13.0, 13.0, 17.0, 7.0, 11.0};        ///< s, > 0
   double ramp = 2.0;  ///< s over which the velocities ramp up from rest (>= 0)
+  /// Hand-eye poses visited before the sweep (joint offsets from home, rad, chain order; none by default): pose k
+  /// is reached by a quintic move of calibration_move s from the previous one (home for the first) and held for
+  /// calibration_hold s; after the last, a move back to home, then the sweep (its time starts there, at rest).
+  std::vector<std::vector<double>> calibration_poses;
+  double calibration_move = 1.5;  ///< s, > 0
+  double calibration_hold = 1.0;  ///< s, > 0
+
+  /// n deterministic hand-eye poses spreading the hand's rotation over tens of degrees about every axis (the wrist
+  /// joints +-0.6 rad, the arm joints +-0.2 rad, a low-discrepancy pattern), the probe staying over the patient.
+  static std::vector<std::vector<double>> handEyePoses(int n);
 
   /// Throws InvalidInputError naming the field on a wrong length, a non-finite value, a period <= 0 or ramp < 0.
   void validate() const;
@@ -62,6 +78,10 @@ class SimArmTrajectory {
   const SimArmTrajectoryConfig& config() const { return config_; }
   /// Joint positions (rad) and velocities (rad/s) at time t >= 0 (s since the start; t < 0 is t = 0).
   void sample(double t, Eigen::VectorXd& q, Eigen::VectorXd& qd) const;
+  /// s the hand-eye poses take, the return to home included (0 without them); the sweep starts then.
+  double calibrationDuration() const;
+  /// The hand-eye pose held at t (index into calibration_poses), or -1 while moving or sweeping.
+  int heldPose(double t) const;
   Eigen::VectorXd position(double t) const;
   Eigen::VectorXd velocity(double t) const;
 
