@@ -9,6 +9,8 @@
 #include "surgnav/core/errors.h"
 #include "surgnav/core/format.h"
 #include "surgnav/core/frame_name.h"
+#include "surgnav/core/hand_eye.h"
+#include "surgnav/core/kinematic_edges.h"
 #include "surgnav/core/navigation_session.h"
 #include "surgnav/core/rotation.h"
 #include "surgnav/core/uncertain_transform.h"
@@ -49,6 +51,64 @@ double handEyePlausibility(const HandEyeProblem& p, const HandEyeResult& r, cons
     sum += e.dot(C.ldlt().solve(e));
   }
   return sum;
+}
+
+/// The joints between `base` and `hand` on a chain whose links hold both (empty when none does, or the hand is not
+/// below the base).
+std::vector<const ChainJoint*> jointsBetween(const std::vector<std::shared_ptr<KinematicChainEdges>>& chains,
+                                             const std::string& base, const std::string& hand) {
+  for (const auto& edges : chains) {
+    std::vector<const ChainJoint*> out;
+    bool on = edges->chain().rootLink() == base;
+    for (const ChainJoint& j : edges->chain().joints()) {
+      if (j.parent_link == base) on = true;
+      if (on) out.push_back(&j);
+      if (on && j.child_link == hand) return out;
+    }
+  }
+  return {};
+}
+
+/// The robot model's fixed errors (each joint origin's sigma_origin) are the same at every pose: the fit absorbs
+/// them into X and Y instead of averaging them down, and the residuals never show them, so the covariance from the
+/// residuals leaves them out. Their effect to first order: per error component (one sigma of it, in its joint's
+/// parent link, t* = t + dt, R* = Exp(dtheta) R on the origin) a re-solve with every A_i moved by it, the shifts d_k
+/// of [X; Y] (message convention) summed as sum_k d_k d_k^T. T_base_parent[j][i]: joint j's parent link in the base
+/// at pose i. Returns that sum (zero without fixed errors).
+Mat12 fixedChainErrorCovariance(const HandEyeProblem& problem, const HandEyeResult& r,
+                                const std::vector<const ChainJoint*>& joints,
+                                const std::vector<std::vector<RigidPose>>& T_base_parent) {
+  Mat12 S = Mat12::Zero();
+  HandEyeProblem moved = problem;
+  moved.reject_outliers = false;  // the solution's own inliers, each moved
+  moved.hand_poses.clear();
+  moved.sensor_poses.clear();
+  const RigidPose X = r.hand_to_target.pose(), Y = r.base_to_sensor.pose();
+  for (std::size_t j = 0; j < joints.size(); ++j) {
+    for (int c = 0; c < 6; ++c) {
+      const double sigma = joints[j]->error.sigma_origin(c);
+      if (!(sigma > 0.0)) continue;
+      Vec6 delta = Vec6::Zero();
+      delta(c) = sigma;
+      const Mat3 dR = expSO3(delta.tail<3>());
+      const Vec3& t_o = joints[j]->t_parent_joint;
+      const RigidPose L{dR, t_o + delta.head<3>() - dR * t_o};
+      moved.hand_poses.clear();
+      moved.sensor_poses.clear();
+      for (std::size_t i = 0; i < problem.hand_poses.size(); ++i) {
+        if (std::binary_search(r.outliers.begin(), r.outliers.end(), i)) continue;
+        const RigidPose& P = T_base_parent[j][i];
+        moved.hand_poses.push_back(P * L * (P.inverse() * problem.hand_poses[i]));
+        moved.sensor_poses.push_back(problem.sensor_poses[i]);
+      }
+      const HandEyeResult m = calibrateHandEye(moved);
+      const RigidPose Xm = m.hand_to_target.pose(), Ym = m.base_to_sensor.pose();
+      Eigen::Matrix<double, 12, 1> d;
+      d << Xm.t - X.t, logSO3(Xm.R * X.R.transpose()), Ym.t - Y.t, logSO3(Ym.R * Y.R.transpose());
+      S += d * d.transpose();
+    }
+  }
+  return S;
 }
 
 }  // namespace
@@ -166,6 +226,11 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
   problem.rotation_weight = req.rotation_weight == 0.0 ? 0.1 : req.rotation_weight;
   HandEyeReply reply;
   std::vector<Mat6> stated_a, stated_b;  // by stamp: each pose's covariances (internal convention, child frame)
+  // By stamp on a kinematic chain: the joints from the base to the hand, and per joint its parent link in the base at
+  // each pose (for the robot model's fixed errors, fixedChainErrorCovariance).
+  const std::vector<const ChainJoint*> joints =
+      by_stamp ? jointsBetween(chains_, req.base_frame, req.hand_frame) : std::vector<const ChainJoint*>{};
+  std::vector<std::vector<RigidPose>> T_base_parent(joints.size());
   const std::size_t n = by_stamp ? req.stamps.size() : req.hand_poses.size();
   for (std::size_t i = 0; i < n; ++i) {
     if (!by_stamp) {
@@ -195,6 +260,12 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
       reply.refused.push_back("pose " + std::to_string(i) + " at " + toString(req.stamps[i]) + ": " + why);
       continue;
     }
+    for (std::size_t j = 0; j < joints.size(); ++j) {
+      T_base_parent[j].push_back(joints[j]->parent_link == req.base_frame
+                                     ? RigidPose{}
+                                     : graph_->lookup(req.base_frame, joints[j]->parent_link, req.stamps[i])
+                                           .T_target_source.pose());
+    }
     problem.hand_poses.push_back(a.T_target_source.pose());
     problem.sensor_poses.push_back(b.T_target_source.pose());
     stated_a.push_back(a.T_target_source.covariance());
@@ -209,6 +280,16 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
                                (reply.refused.empty() ? "" : " (" + std::to_string(reply.refused.size()) +
                                                                  " pose(s) refused by their stamps: " + reply.refused.front() +
                                                                  (reply.refused.size() > 1 ? ", ..." : "") + ")"));
+  }
+  Mat12 fixed = Mat12::Zero();
+  if (!joints.empty()) {
+    fixed = fixedChainErrorCovariance(problem, reply.result, joints, T_base_parent);
+    HandEyeResult& w = reply.result;
+    w.joint_covariance += fixed;
+    w.hand_to_target = UncertainTransform::fromMessage(w.hand_to_target.rotation(), w.hand_to_target.translation(),
+                                                       w.joint_covariance.topLeftCorner<6, 6>());
+    w.base_to_sensor = UncertainTransform::fromMessage(w.base_to_sensor.rotation(), w.base_to_sensor.translation(),
+                                                       w.joint_covariance.bottomRightCorner<6, 6>());
   }
   const HandEyeResult& r = reply.result;
   if (by_stamp) {
@@ -228,6 +309,10 @@ HandEyeReply NavigationSession::calibrateHandEye(const HandEyeRequest& req, cons
       << " poses (" << r.outliers.size() << " outliers";
   if (!reply.refused.empty()) msg << ", " << reply.refused.size() << " refused by their stamps";
   msg << "), rotation spread " << r.rotation_spread * 180.0 / M_PI << " deg";
+  if (!fixed.isZero()) {
+    msg << ", the robot model's fixed errors add " << std::sqrt(fixed.block<3, 3>(0, 0).trace()) * 1e3 << " mm to X and "
+        << std::sqrt(fixed.block<3, 3>(6, 6).trace()) * 1e3 << " mm to Y (RMS)";
+  }
   if (reply.plausibility >= 0.0) {
     msg << ", residuals against the stated errors " << reply.plausibility << " (limit " << reply.plausibility_limit << ")";
   }

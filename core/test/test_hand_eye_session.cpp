@@ -16,7 +16,9 @@ using namespace surgnav::session_test;
 namespace {
 
 /// The marker's stated error: by default what the fixture's noise is (0.2 mm, 1 mrad).
-std::string robotScene(const std::string& marker_sigmas = "[2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]") {
+/// joint_errors: more lines of the chain's joint_errors.
+std::string robotScene(const std::string& marker_sigmas = "[2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]",
+                       const std::string& joint_errors = "") {
   return std::string(R"(
 frames: [tracker]
 tracked_bodies:
@@ -33,7 +35,7 @@ kinematic_chains:
     placeholder: true
     joint_errors:
       shoulder_pan_joint: {sigma_position: 0.0002}
-)";
+)" + joint_errors;
 }
 
 const std::vector<std::string> kJoints = {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
@@ -191,4 +193,46 @@ TEST(HandEyeSession, ResidualsThatContradictTheStatedErrorsAreNotStoredUnlessFor
   const CalibrationData file = loadCalibrationFile(path);
   ASSERT_NE(file.find("base_link"), nullptr);
   EXPECT_NE(file.find("base_link")->provenance.note.find("force"), std::string::npos);
+}
+
+TEST(HandEyeSession, TheRobotModelsFixedErrorsAreInTheCovariance) {
+  // The elbow's and wrist 1's link lengths known to 0.3 mm: the true robot differs from the URDF by one draw of that,
+  // fixed for the run. The fit absorbs the draw into X and Y and the residuals never show it; with the covariance
+  // from the residuals alone Y's 95 % ellipsoid held its true error in about half the runs.
+  const std::string errors = "      elbow_joint: {sigma_origin: [0, 0, 3e-4, 0, 0, 0]}\n"
+                             "      wrist_1_joint: {sigma_origin: [0, 0, 3e-4, 0, 0, 0]}\n";
+  TempDir dir;
+  const int runs = 30;
+  int inside_x = 0, inside_y = 0;
+  for (int k = 0; k < runs; ++k) {
+    RobotFixture f(dir.path + "/c" + std::to_string(k) + ".yaml", robotScene("[2e-4, 2e-4, 2e-4, 1e-3, 1e-3, 1e-3]", errors));
+    std::mt19937 rng(300 + k);
+    std::normal_distribution<double> n(0.0, 1.0);
+    const RigidPose L1{Mat3::Identity(), Vec3(0, 0, 3e-4 * n(rng))}, L2{Mat3::Identity(), Vec3(0, 0, 3e-4 * n(rng))};
+    HandEyeRequest req;
+    req.base_frame = "base_link";
+    req.hand_frame = "tool0";
+    req.sensor_frame = "tracker";
+    req.target_frame = "arm_marker";
+    for (int i = 0; i < 16; ++i) {
+      const Stamp t = Stamp(200.0 + 0.5 * i);
+      f.session.ingestJointState(0, t, kJoints, configuration(rng), t);
+      auto look = [&](const char* a, const char* b) { return f.session.graph().lookup(a, b, t).T_target_source.pose(); };
+      // The true hand: each origin error on the left of its joint's nominal edge, in the parent link (t* = t + dt).
+      RigidPose T = kTrackerBase * look("base_link", "upper_arm_link") * L1 * look("upper_arm_link", "forearm_link") *
+                    L2 * look("forearm_link", "tool0") * kToolMarker;
+      T.R = expSO3(1e-3 * Vec3(n(rng), n(rng), n(rng))) * T.R;
+      T.t += 2e-4 * Vec3(n(rng), n(rng), n(rng));
+      f.session.ingest(0, message("tracker", t, T));
+      req.stamps.push_back(t);
+    }
+    const HandEyeReply reply = f.session.calibrateHandEye(req, "/test");
+    if (k == 0) EXPECT_NE(reply.message.find("fixed errors add"), std::string::npos) << reply.message;
+    inside_x += mahalanobis(reply.result.hand_to_target, kToolMarker) < chi2inv(0.95, 6);
+    inside_y += mahalanobis(reply.result.base_to_sensor, kTrackerBase.inverse()) < chi2inv(0.95, 6);
+  }
+  std::printf("[ hand-eye ] fixed link errors: X inside its 95 %% ellipsoid in %d, Y in %d of %d runs\n", inside_x,
+              inside_y, runs);
+  EXPECT_GE(inside_x, 25);
+  EXPECT_GE(inside_y, 25);
 }
