@@ -80,21 +80,14 @@ CHI2_6_999 = 22.458
 
 def pose_from_param(v):
     """(R, t) of [x, y, z, qx, qy, qz, qw]."""
-    return quaternion_matrix(v[3:]), np.array(v[:3])
-
-
-def quaternion_matrix(q):
-    x, y, z, w = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return sd.quaternion_matrix(v[3:]), np.array(v[:3])
 
 
 def transform_error(tf, covariance, truth):
     """Translation (m) and rotation (rad) of the truth from a geometry_msgs/Transform, and d^2 under its 6x6
     covariance (message convention: [t_true - t; log(R_true R^T)])."""
     q = tf.rotation
-    R = quaternion_matrix([q.x, q.y, q.z, q.w])
+    R = sd.quaternion_matrix([q.x, q.y, q.z, q.w])
     e = np.concatenate([truth[1] - np.array([tf.translation.x, tf.translation.y, tf.translation.z]),
                         sd.log_so3(truth[0] @ R.T)])
     return np.linalg.norm(e[:3]), np.linalg.norm(e[3:]), float(e @ np.linalg.solve(np.reshape(covariance, (6, 6)), e))
