@@ -2,8 +2,8 @@
 # The main job of `make demo`: a ROS master on a free port, the node and the simulated tracker
 # (launch/demo.launch), and the scripted session (scripts/demo_session.py). Everything started here is
 # stopped on exit; the exit status is the session's.
-# SCENARIO=robot (make demo SCENARIO=robot): the node on config/robot_us_scene.yaml beside the simulated arm and
-# scripts/demo_robot_session.py instead (doc/robot.md).
+# SCENARIO=robot (make demo SCENARIO=robot): the node on config/robot_hand_eye_scene.yaml beside the simulated arm
+# (config/robot_demo_sim.yaml: hand-eye poses first) and scripts/demo_robot_session.py instead (doc/robot.md).
 # SCENARIO=motion: two simulated trackers 15 ms apart, a clock calibration (config/motion_scene.yaml,
 # scripts/demo_motion_session.py; doc/time.md). SCENARIO=us: a tracked ultrasound probe calibrated on a cross-wire,
 # then a lesion navigated in pixels (config/us_scene.yaml, scripts/demo_us_session.py; doc/ultrasound.md). Both
@@ -20,8 +20,9 @@ scenario="${SCENARIO:-default}"
 session_args=()
 case "$scenario" in
   default) session=demo_session.py; scene_arg=(); what="the session takes about two minutes" ;;
-  robot) session=demo_robot_session.py; what="about 40 s of robot sweep"
-         scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/robot_us_scene.yaml")") ;;
+  robot) session=demo_robot_session.py; what="about 90 s: 15 hand-eye poses, then 35 s of robot sweep"
+         scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/robot_hand_eye_scene.yaml")"
+                    sim_params:="$(realpath "$(dirname "$0")/../config/robot_demo_sim.yaml")") ;;
   motion) session=demo_motion_session.py; what="about 70 s: circles, a clock calibration, circles"
           scene_arg=(scene:="$(realpath "$(dirname "$0")/../config/motion_scene.yaml")" sim:=false) ;;
   us) session=demo_us_session.py; what="about 60 s: a probe calibration on a cross-wire, then a lesion"

@@ -198,7 +198,7 @@ TEST(HandEyeSession, ResidualsThatContradictTheStatedErrorsAreNotStoredUnlessFor
 TEST(HandEyeSession, TheRobotModelsFixedErrorsAreInTheCovariance) {
   // The elbow's and wrist 1's link lengths known to 0.3 mm: the true robot differs from the URDF by one draw of that,
   // fixed for the run. The fit absorbs the draw into X and Y and the residuals never show it; with the covariance
-  // from the residuals alone Y's 95 % ellipsoid held its true error in about half the runs.
+  // from the residuals alone Y's 95 % ellipsoid held its true error in 6 of these 30 runs (X in 26).
   const std::string errors = "      elbow_joint: {sigma_origin: [0, 0, 3e-4, 0, 0, 0]}\n"
                              "      wrist_1_joint: {sigma_origin: [0, 0, 3e-4, 0, 0, 0]}\n";
   TempDir dir;
@@ -227,7 +227,9 @@ TEST(HandEyeSession, TheRobotModelsFixedErrorsAreInTheCovariance) {
       req.stamps.push_back(t);
     }
     const HandEyeReply reply = f.session.calibrateHandEye(req, "/test");
-    if (k == 0) EXPECT_NE(reply.message.find("fixed errors add"), std::string::npos) << reply.message;
+    if (k == 0) {
+      EXPECT_NE(reply.message.find("fixed errors add"), std::string::npos) << reply.message;
+    }
     inside_x += mahalanobis(reply.result.hand_to_target, kToolMarker) < chi2inv(0.95, 6);
     inside_y += mahalanobis(reply.result.base_to_sensor, kTrackerBase.inverse()) < chi2inv(0.95, 6);
   }
