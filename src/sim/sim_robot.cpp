@@ -84,6 +84,8 @@ std::vector<std::vector<double>> SimArmTrajectoryConfig::handEyePoses(int n) {
   for (int k = 0; k < n; ++k) {
     std::vector<double> q(6);
     for (int i = 0; i < 6; ++i) q[i] = amplitude[i] * std::sin(kTwoPi * (k + 1) * step[i] + i);
+    q[1] -= 0.1;  // shoulder lift and elbow: the probe off the skin (1 to 30 cm) while the hand turns
+    q[2] -= 0.1;
     poses.push_back(q);
   }
   return poses;

@@ -142,6 +142,59 @@ TEST(SimArmTrajectory, StartsAtRestAndStaysWithinTheUrdfLimits) {
   EXPECT_LT(max_speed, 0.07);
 }
 
+TEST(SimArmTrajectory, HandEyePosesAreHeldStillThenTheSweepStartsFromHome) {
+  const RobotScene rs;
+  SimArmTrajectoryConfig c;
+  c.calibration_poses = SimArmTrajectoryConfig::handEyePoses(15);
+  const SimArmTrajectory traj(c);
+  const SimRobot robot(*rs.chain, rs.image, 1, false, c);
+  const double slot = c.calibration_move + c.calibration_hold;
+  EXPECT_DOUBLE_EQ(traj.calibrationDuration(), 15 * slot + c.calibration_move);
+  const KinematicChain& kc = *rs.chain->chain;
+  Eigen::VectorXd q, qd, q_prev, qd_prev;
+  traj.sample(0.0, q_prev, qd_prev);
+  const double dt = 1e-3;
+  for (double t = dt; t < traj.calibrationDuration() + 5.0; t += dt) {
+    traj.sample(t, q, qd);
+    for (int i = 0; i < 6; ++i) {
+      const ChainJoint& j = kc.joints()[kc.jointIndex(SimArmTrajectory::jointNames()[i])];
+      ASSERT_LE(std::abs(qd(i)), j.limits.velocity) << j.name << " at t " << t;
+      ASSERT_GE(q(i), j.limits.lower) << j.name;
+      ASSERT_LE(q(i), j.limits.upper) << j.name;
+      ASSERT_NEAR((q(i) - q_prev(i)) / dt, 0.5 * (qd(i) + qd_prev(i)), 1e-4) << j.name << " at t " << t;
+    }
+    // Held: at the pose, at rest.
+    const int k = traj.heldPose(t);
+    if (k >= 0) {
+      for (int i = 0; i < 6; ++i) {
+        ASSERT_NEAR(q(i), c.home[i] + c.calibration_poses[k][i], 1e-12) << "pose " << k;
+        ASSERT_EQ(qd(i), 0.0);
+      }
+    }
+    q_prev = q;
+    qd_prev = qd;
+  }
+  EXPECT_EQ(traj.heldPose(c.calibration_move + 0.5 * c.calibration_hold), 0);
+  EXPECT_EQ(traj.heldPose(0.5 * c.calibration_move), -1);
+  EXPECT_EQ(traj.heldPose(traj.calibrationDuration() + 1.0), -1);
+  // The sweep starts at home, at rest, where the poses end.
+  traj.sample(traj.calibrationDuration(), q, qd);
+  for (int i = 0; i < 6; ++i) {
+    EXPECT_NEAR(q(i), c.home[i], 1e-12);
+    EXPECT_NEAR(qd(i), 0.0, 1e-12);
+  }
+  // The hand's rotations spread over tens of degrees (hand-eye needs two axes), the probe above the patient.
+  double max_angle = 0.0;
+  const RigidPose home = robot.linkPose(traj.position(0.0), kSimArmMarkerLink, false);
+  for (std::size_t k = 0; k < c.calibration_poses.size(); ++k) {
+    const RigidPose T = robot.linkPose(traj.position(k * slot + c.calibration_move + 0.1), kSimArmMarkerLink, false);
+    max_angle = std::max(max_angle, logSO3(T.R * home.R.transpose()).norm());
+    const RigidPose tip = robot.linkPose(traj.position(k * slot + c.calibration_move + 0.1), "probe_tip", false);
+    EXPECT_GT(tip.t.z(), -1.43) << "pose " << k;  // above the skin (z ~ -1.435), never into the patient
+  }
+  EXPECT_GT(max_angle, 25.0 * M_PI / 180.0);
+}
+
 TEST(SimArmTrajectory, RefusesBadConfigNamingTheField) {
   SimArmTrajectoryConfig c;
   c.period[2] = 0.0;
@@ -156,6 +209,12 @@ TEST(SimArmTrajectory, RefusesBadConfigNamingTheField) {
   EXPECT_THROW(SimArmTrajectory{c}, InvalidInputError);
   c = SimArmTrajectoryConfig();
   c.ramp = -1.0;
+  EXPECT_THROW(SimArmTrajectory{c}, InvalidInputError);
+  c = SimArmTrajectoryConfig();
+  c.calibration_poses = {{0.1, 0.2}};
+  EXPECT_THROW(SimArmTrajectory{c}, InvalidInputError);
+  c.calibration_poses.clear();
+  c.calibration_hold = 0.0;
   EXPECT_THROW(SimArmTrajectory{c}, InvalidInputError);
 }
 

@@ -60,7 +60,8 @@ struct SimArmTrajectoryConfig {
   double calibration_hold = 1.0;  ///< s, > 0
 
   /// n deterministic hand-eye poses spreading the hand's rotation over tens of degrees about every axis (the wrist
-  /// joints +-0.6 rad, the arm joints +-0.2 rad, a low-discrepancy pattern), the probe staying over the patient.
+  /// joints +-0.6 rad, the arm joints +-0.2 rad, a low-discrepancy pattern), the arm lifted by 0.1 rad at the shoulder and the elbow so
+  /// that the probe stays 1 to 30 cm above the skin.
   static std::vector<std::vector<double>> handEyePoses(int n);
 
   /// Throws InvalidInputError naming the field on a wrong length, a non-finite value, a period <= 0 or ramp < 0.
