@@ -18,6 +18,7 @@ string STATUS_MISSING=MISSING
 string STATUS_NO_DATA=NO_DATA
 # The requested time is outside a tracked edge's buffered range (no guessing).
 string STATUS_EXTRAPOLATION=EXTRAPOLATION
+string STATUS_OUT_OF_LIMITS=OUT_OF_LIMITS
 # target_frame and source_frame are not connected in the frame tree.
 string STATUS_NOT_CONNECTED=NOT_CONNECTED
 # A frame of the watch is not known to the node.

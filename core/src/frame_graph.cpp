@@ -76,6 +76,7 @@ const char* toString(LookupStatus status) {
     case LookupStatus::Stale: return "STALE";
     case LookupStatus::Extrapolation: return "EXTRAPOLATION";
     case LookupStatus::Gap: return "GAP";
+    case LookupStatus::OutOfLimits: return "OUT_OF_LIMITS";
     case LookupStatus::NonFinite: return "NON_FINITE";
     case LookupStatus::Inconsistent: return "INCONSISTENT";
   }

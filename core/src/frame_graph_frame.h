@@ -36,6 +36,7 @@ inline LookupStatus toLookupStatus(BufferStatus s) {
     case BufferStatus::Stale: return LookupStatus::Stale;
     case BufferStatus::Extrapolation: return LookupStatus::Extrapolation;
     case BufferStatus::Gap: return LookupStatus::Gap;
+    case BufferStatus::OutOfLimits: return LookupStatus::OutOfLimits;
   }
   return LookupStatus::InvalidArgument;
 }

@@ -111,6 +111,9 @@ bool FrameGraph::evaluateEdgeLocked(FrameId child, Stamp t_query, bool latest, S
       message = edge + " is MISSING: " + f.edge->missingReason() +
                 (bf.between ? " between " + fmtTime(bf.begin) + " and " + fmtTime(bf.end) : " at " + fmtTime(bf.lost_at));
       break;
+    case BufferStatus::OutOfLimits:
+      message = edge + " is OUT_OF_LIMITS at " + fmtTime(bf.lost_at) + ": " + f.edge->outOfLimitsReason();
+      break;
     case BufferStatus::Stale:
       out.age = bf.age;
       out.max_age = bf.max_age;
@@ -341,6 +344,7 @@ void FrameGraph::throwIfFailed(const LookupResult& r) {
     case LookupStatus::Missing: throw MissingDataError(r.message);
     case LookupStatus::Extrapolation:
     case LookupStatus::Gap: throw ExtrapolationError(r.message);
+    case LookupStatus::OutOfLimits: throw InvalidInputError(r.message);
   }
   throw Error(r.message);
 }

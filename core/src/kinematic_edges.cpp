@@ -47,7 +47,7 @@ KinematicChainConfig parseKinematicChain(const YamlReader& in, const YAML::Node&
   entry = "kinematic chain '" + c.name + "'";
   in.checkKeys(n, entry,
                {"name", "parent", "urdf_file", "urdf_param", "root_link", "tip_link", "joint_states_topic", "max_age",
-                "device", "joint_errors", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"},
+                "limit_tolerance", "device", "joint_errors", "translation", "quaternion", "rpy", "covariance", "sigmas", "bounds", "placeholder"},
                {"name", "parent", "root_link", "tip_link", "joint_states_topic"});
   c.parent = in.string(n, "parent", entry, true);
   c.root_link = in.string(n, "root_link", entry, true);
@@ -56,6 +56,10 @@ KinematicChainConfig parseKinematicChain(const YamlReader& in, const YAML::Node&
   c.device = in.string(n, "device", entry, false, c.name);
   c.max_age = in.number(n, "max_age", entry, c.max_age);
   if (!(c.max_age > 0.0)) in.fail(entry, "max_age must be > 0 s", n["max_age"]);
+  c.limit_tolerance = in.number(n, "limit_tolerance", entry, c.limit_tolerance);
+  if (!(c.limit_tolerance >= 0.0) || !std::isfinite(c.limit_tolerance)) {
+    in.fail(entry, "limit_tolerance must be finite and >= 0 (rad or m)", n["limit_tolerance"]);
+  }
   const bool file = YamlReader::has(n, "urdf_file"), param = YamlReader::has(n, "urdf_param");
   if (file == param) in.fail(entry, "give exactly one of 'urdf_file' or 'urdf_param'", n);
   // The chain: loaded now, so its links are frames the scene can name (watches, static edges).
@@ -134,8 +138,18 @@ JointStateOutcome KinematicChainEdges::insert(FrameGraph& graph, Stamp stamp, co
   try {
     const Eigen::VectorXd q = config_.chain->positionsFromSample(names, positions);
     r.q.assign(q.data(), q.data() + q.size());
-    r.valid = true;
-    if (time_sigma > 0.0) r.time_variance = motionVariance(r, time_sigma);
+    const std::string violation = limitViolation(r.q);
+    if (!violation.empty()) {
+      // Invalid like a lost reading, but said as what it is: the chain is OUT_OF_LIMITS at this stamp.
+      r.out_of_limits = true;
+      lost_.fetch_add(1, std::memory_order_relaxed);
+      std::lock_guard<std::mutex> lock(mutex_);
+      last_problem_ = last_out_of_limits_ = what + ": " + violation;
+      if (problem) *problem = last_problem_;
+    } else {
+      r.valid = true;
+      if (time_sigma > 0.0) r.time_variance = motionVariance(r, time_sigma);
+    }
   } catch (const InvalidInputError& e) {
     // A joint absent or NaN: the chain is MISSING from this stamp until a complete reading.
     lost_.fetch_add(1, std::memory_order_relaxed);
@@ -194,6 +208,25 @@ std::vector<double> KinematicChainEdges::motionVariance(const Reading& r, double
   return out;
 }
 
+std::string KinematicChainEdges::limitViolation(const std::vector<double>& q) const {
+  const KinematicChain& chain = *config_.chain;
+  for (std::size_t i = 0; i < chain.joints().size(); ++i) {
+    const int k = chain.positionIndex(i);
+    if (k < 0) continue;
+    const JointLimits& l = chain.joints()[i].limits;
+    const double v = q[k];
+    if (v < l.lower - config_.limit_tolerance || v > l.upper + config_.limit_tolerance) {
+      std::ostringstream s;
+      s.precision(6);
+      s << "joint '" << chain.joints()[i].name << "' at " << v << " is outside its URDF limits [" << l.lower << ", "
+        << l.upper << "] by more than limit_tolerance " << config_.limit_tolerance
+        << " (degrees sent as radians? a wrong joint order?)";
+      return s.str();
+    }
+  }
+  return "";
+}
+
 BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, bool latest, Stamp now,
                                                 UncertainTransform& T, BufferFailure& fail) const {
   const KinematicChain& chain = *config_.chain;
@@ -204,7 +237,7 @@ BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, b
     return BufferStatus::Ok;
   }
   const bool continuous = chain.joints()[index].type == JointType::kContinuous;
-  return buffer_.evaluateAt(time, latest, now, fail, [&](const Reading& r0, const Reading& r1, double w) {
+  const BufferStatus st = buffer_.evaluateAt(time, latest, now, fail, [&](const Reading& r0, const Reading& r1, double w) {
     double dq = r1.q[k] - r0.q[k];
     if (continuous) dq = std::remainder(dq, 2.0 * M_PI);  // the shorter way round
     const double extra = r0.time_variance.empty() || r1.time_variance.empty()
@@ -212,6 +245,16 @@ BufferStatus KinematicChainEdges::evaluateJoint(std::size_t index, Stamp time, b
                              : (1.0 - w) * r0.time_variance[k] + w * r1.time_variance[k];
     T = chain.jointEdge(index, r0.q[k] + w * dq, extra);
   });
+  Reading lost;
+  if (st == BufferStatus::Missing && buffer_.sampleAt(fail.lost_at, lost) && lost.out_of_limits) {
+    return fail.status = BufferStatus::OutOfLimits;
+  }
+  return st;
+}
+
+std::string KinematicChainEdges::outOfLimitsReason() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_out_of_limits_;
 }
 
 ChainHealth KinematicChainEdges::health(Stamp now) const {

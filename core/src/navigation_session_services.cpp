@@ -1,8 +1,10 @@
 // The navigation session's queries and writes (navigation_session.h): lookup, registration and fusion, pivot
 // calibration, set_transform, listings, save and lock. Every refusal is a typed surgnav::Error naming the field.
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
+#include "surgnav/core/error_bounds.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/format.h"
 #include "surgnav/core/frame_name.h"
@@ -73,17 +75,47 @@ RegisterReply NavigationSession::registerPoints(const RegisterRequest& req, cons
   problem.targets = session_checks::finitePoints(req.targets, "targets");
   RegisterReply reply;
   reply.result = surgnav::registerPoints(problem);
+  // Plausibility (CONVENTIONS.md section 9): the residuals against the stated FLE. Fiducials in mm against points in
+  // m, a swapped pair or a moved marker give an FRE that no FLE of fle_rms explains.
+  const std::size_t n_fid = problem.fixed_points.size();
+  if (req.fle_rms > 0.0) {
+    double ss = 0.0;
+    for (const Vec3& e : reply.result.residuals) ss += e.squaredNorm();
+    reply.plausibility = ss / (req.fle_rms * req.fle_rms / 3.0);
+    reply.plausibility_limit = chi2invAnyDof(0.999, std::max(1, 3 * static_cast<int>(n_fid) - 6));
+  }
+  const bool implausible = reply.plausibility > reply.plausibility_limit;
+  if (req.store && implausible && !req.force) {
+    std::ostringstream e;
+    e.precision(4);
+    e << "register_points '" << req.moving_frame << "' to '" << req.fixed_frame << "': not stored: the FRE "
+      << reply.result.fre_rms * 1e3 << " mm RMS contradicts fle_rms " << req.fle_rms * 1e3
+      << " mm (sum of squared residuals / (fle_rms^2 / 3) = " << reply.plausibility << " > chi2inv(0.999, "
+      << 3 * static_cast<int>(n_fid) - 6 << ") = " << reply.plausibility_limit
+      << "); check the units (m), the pairing and the markers, or store with force";
+    throw InvalidInputError(e.str());
+  }
+  // The stored covariance never assumes a smaller FLE than the residuals show.
+  if (req.store && problem.fle_rms && reply.result.fle_rms_estimated > *problem.fle_rms) {
+    problem.fle_rms = reply.result.fle_rms_estimated;
+    reply.result = surgnav::registerPoints(problem);
+  }
   const RegistrationResult& r = reply.result;
   reply.stored_transform = r.T_fixed_moving;
   std::ostringstream msg;
   msg << "registered '" << req.moving_frame << "' to '" << req.fixed_frame << "': FRE " << r.fre_rms * 1e3
       << " mm RMS over " << problem.fixed_points.size() << " fiducials, FLE " << r.fle_rms_used * 1e3 << " mm ("
       << toString(r.fle_source) << ")";
+  if (reply.plausibility >= 0.0) {
+    msg << ", residuals against fle_rms " << reply.plausibility << " (limit " << reply.plausibility_limit << ")";
+    if (implausible) msg << ": the FRE contradicts fle_rms" << (req.store ? ", stored with force" : "");
+  }
   for (const std::string& w : r.warnings) msg << "; warning: " << w;
   if (req.fuse && !req.store) throw InvalidInputError("fuse needs store (it fuses with the stored registration)");
   if (req.store) {
     Provenance provenance =
         session_checks::provenanceNow("paired_point", static_cast<int64_t>(problem.fixed_points.size()), r.fre_rms);
+    if (implausible) provenance.note = "stored with force (the FRE contradicts fle_rms)";
     if (req.fuse) {
       // The existing registration of this edge, as the graph holds it (a placeholder is nothing to fuse with).
       const LookupResult previous = graph_->tryLookup(req.fixed_frame, req.moving_frame);
@@ -103,7 +135,8 @@ RegisterReply NavigationSession::registerPoints(const RegisterRequest& req, cons
         throw InvalidInputError(e.str());
       }
       reply.stored_transform = fuseEstimates(r.T_fixed_moving, previous.T_target_source);
-      provenance.note = "fused with the previous registration (d2 " + std::to_string(d.d2) + ")";
+      provenance.note += std::string(provenance.note.empty() ? "" : "; ") + "fused with the previous registration (d2 " +
+                         std::to_string(d.d2) + ")";
       reply.fused = true;
       msg << "; fused with the stored registration (d2 " << d.d2 << " <= " << d.threshold << ")";
     }

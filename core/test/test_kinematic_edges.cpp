@@ -164,6 +164,41 @@ kinematic_chains:
   EXPECT_NEAR(std::abs(logSO3(a.T_target_source.rotation()).z()), M_PI, 1e-9);  // passes through pi, not 0
 }
 
+TEST(KinematicEdges, AJointBeyondItsUrdfLimitsMakesTheChainOutOfLimits) {
+  // CONVENTIONS.md section 9: the elbow's URDF limits are +-3.1416 rad; a driver sending degrees as radians puts it at
+  // 63 rad. Beyond the limit by less than limit_tolerance (0.01 rad by default) is a reading; by more, refused.
+  Fixture f;
+  KinematicChainEdges& arm = *f.chains[0];
+  ASSERT_EQ(arm.insert(*f.graph, 10.0, kJoints, q(1.0)), JointStateOutcome::Accepted);
+  std::vector<double> inside = q(1.0);
+  inside[2] = 3.1416 + 0.009;
+  ASSERT_EQ(arm.insert(*f.graph, 10.01, kJoints, inside), JointStateOutcome::Accepted);
+  EXPECT_TRUE(f.graph->tryLookup("tracker", "probe_tip").ok());
+  std::vector<double> degrees = q(1.0);
+  degrees[2] = 1.1 * 180.0 / M_PI;
+  std::string problem;
+  EXPECT_EQ(arm.insert(*f.graph, 10.02, kJoints, degrees, &problem), JointStateOutcome::Lost);
+  EXPECT_NE(problem.find("'elbow_joint' at 63.02"), std::string::npos) << problem;
+  const LookupResult latest = f.graph->tryLookup("tracker", "probe_tip");
+  EXPECT_EQ(latest.status, LookupStatus::OutOfLimits);
+  EXPECT_STREQ(toString(latest.status), "OUT_OF_LIMITS");
+  EXPECT_NE(latest.message.find("'elbow_joint'"), std::string::npos) << latest.message;
+  EXPECT_NE(latest.message.find("limit_tolerance"), std::string::npos) << latest.message;
+  // At a time between a good reading and the bad one: OUT_OF_LIMITS too (never interpolated towards it).
+  EXPECT_EQ(f.graph->tryLookup("tracker", "probe_tip", Stamp(10.015)).status, LookupStatus::OutOfLimits);
+  // The whole reading is refused, links above the elbow too: one impossible value discredits the message.
+  EXPECT_EQ(f.graph->tryLookup("tracker", "upper_arm_link").status, LookupStatus::OutOfLimits);
+  // A good reading recovers; a smaller tolerance from the scene refuses what the default allowed.
+  EXPECT_EQ(arm.insert(*f.graph, 10.03, kJoints, q(1.0)), JointStateOutcome::Accepted);
+  EXPECT_TRUE(f.graph->tryLookup("tracker", "probe_tip").ok());
+  SceneConfig strict = parseSceneConfig(sceneText(), "scene");
+  strict.kinematic_chains[0].limit_tolerance = 0.001;
+  std::vector<std::shared_ptr<KinematicChainEdges>> chains;
+  std::unique_ptr<FrameGraph> graph = buildFrameGraph(strict, true, &chains);
+  graph->setCurrentTime(10.0);
+  EXPECT_EQ(chains[0]->insert(*graph, 10.0, kJoints, inside), JointStateOutcome::Lost);
+}
+
 TEST(KinematicEdges, BadChainEntriesAreNamed) {
   auto refused = [](const std::string& yaml, const std::string& needle) {
     try {
@@ -179,6 +214,7 @@ TEST(KinematicEdges, BadChainEntriesAreNamed) {
   refused(base + "root_link: probe_tip, tip_link: base_link}\n", "base_link");
   refused(base + "root_link: base_link, tip_link: tool0, joint_errors: {no_joint: {sigma_position: 0.1}}}\n",
           "no_joint");
+  refused(base + "root_link: base_link, tip_link: tool0, limit_tolerance: -0.1}\n", "limit_tolerance");
   refused(base + "root_link: base_link, tip_link: tool0, joint_errors: {elbow_joint: {sigma_position: -1}}}\n",
           "sigma_position");
   refused(std::string("frames: [tracker]\nkinematic_chains:\n  - {name: arm, parent: tracker, urdf_file: /nonexistent.urdf, "

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "session_test_helpers.h"
+#include "surgnav/core/calibration_file.h"
 #include "surgnav/core/errors.h"
 
 using namespace surgnav;
@@ -425,4 +426,47 @@ TEST(NavigationSession, CalibrationHealthNamesTheState) {
   EXPECT_FALSE(h.error);
   EXPECT_EQ(h.message, "not persisting (no calibration file)");
   EXPECT_GE(f.rec.static_announcements, 1u);  // start() announced the static edges
+}
+
+TEST(NavigationSession, ARegistrationItsResidualsContradictIsNotStoredUnlessForced) {
+  // CONVENTIONS.md section 9: fiducials typed in mm against points in m give an FRE no 0.35 mm FLE explains.
+  TempDir dir;
+  const std::string path = dir.path + "/calibration.yaml";
+  Fixture f(path);
+  const std::vector<Vec3> model = {Vec3(0.05, 0, 0), Vec3(0, 0.06, 0), Vec3(0, 0, 0.07), Vec3(0.03, 0.03, -0.02),
+                                   Vec3(-0.04, 0.01, 0.02)};
+  const RigidPose T_ref_lesion{matrixFromRpy(0.2, 0.1, -0.3), Vec3(0.02, -0.01, 0.05)};
+  RegisterRequest req;
+  req.fixed_frame = "patient_ref";
+  req.moving_frame = "lesion";
+  for (std::size_t i = 0; i < model.size(); ++i) {
+    const Vec3 e = 2e-4 * Vec3(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i + 1.0));
+    req.moving_points.push_back(1e3 * model[i]);  // the CT's fiducials in mm
+    req.fixed_points.push_back(T_ref_lesion * model[i] + e);
+  }
+  req.fle_rms = 3.5e-4;
+  req.store = true;
+  expectThrowsWith([&] { f.session.registerPoints(req, "/test"); },
+                   {"not stored", "FRE", "contradicts fle_rms 0.35 mm", "chi2inv(0.999, 9)", "units"});
+  EXPECT_FALSE(f.session.graph().hasFrame("lesion"));  // nothing written
+  // Without store the estimate is returned with the statistic (the caller sees the contradiction).
+  req.store = false;
+  const RegisterReply unstored = f.session.registerPoints(req, "/test");
+  EXPECT_GT(unstored.plausibility, unstored.plausibility_limit);
+  // Forced: stored, audited, and with the FLE the residuals show, not the one claimed.
+  req.store = req.force = true;
+  const RegisterReply forced = f.session.registerPoints(req, "/test");
+  EXPECT_TRUE(forced.stored);
+  EXPECT_GE(forced.result.fle_rms_used, forced.result.fle_rms_estimated);
+  EXPECT_GT(forced.result.fle_rms_used, 100 * req.fle_rms);
+  const CalibrationData file = loadCalibrationFile(path);
+  ASSERT_NE(file.find("lesion"), nullptr);
+  EXPECT_NE(file.find("lesion")->provenance.note.find("force"), std::string::npos);
+  // In metres the same fiducials are plausible and stored without force.
+  req.force = false;
+  for (std::size_t i = 0; i < model.size(); ++i) req.moving_points[i] = model[i];
+  const RegisterReply good = f.session.registerPoints(req, "/test");
+  EXPECT_TRUE(good.stored);
+  EXPECT_GE(good.plausibility, 0.0);
+  EXPECT_LT(good.plausibility, good.plausibility_limit);
 }

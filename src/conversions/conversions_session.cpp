@@ -63,6 +63,7 @@ std::string errorBoundStatus(LookupStatus status) {
     // rather than guessed (the core throws ExtrapolationError for both). The message says which.
     case LookupStatus::Extrapolation:
     case LookupStatus::Gap: return EB::STATUS_EXTRAPOLATION;
+    case LookupStatus::OutOfLimits: return EB::STATUS_OUT_OF_LIMITS;
   }
   return EB::STATUS_ERROR;
 }
@@ -207,6 +208,7 @@ RegisterRequest toRequest(const surgnav::RegisterPoints::Request& req) {
   q.targets = toPoints(req.targets);
   q.store = req.store;
   q.fuse = req.fuse;
+  q.force = req.force;
   return q;
 }
 

@@ -53,6 +53,8 @@ class EdgeSource {
   virtual double nearestSampleDistance(Stamp) const { return 0.0; }
   /// What MISSING means for this source, for the message ("the tracker reported the body lost", ...).
   virtual std::string missingReason() const { return "no valid data"; }
+  /// OUT_OF_LIMITS: why (a joint edge: the violating joint and its value).
+  virtual std::string outOfLimitsReason() const { return "a reading outside its limits"; }
 };
 
 /// A static edge (or a placeholder) of the tree: the transform never changes until the write path replaces it.
@@ -126,6 +128,8 @@ class JointReadings {
   virtual double nearestReadingDistance(Stamp t) const = 0;
   /// The chain's name, for messages.
   virtual const std::string& chainName() const = 0;
+  /// The newest reading refused for a joint beyond its limits, as a message (joint, value, limits).
+  virtual std::string outOfLimitsReason() const { return ""; }
 };
 
 /// One joint of a robot: an edge of the tree driven by its chain's readings (shared by the chain's joints).
@@ -157,6 +161,7 @@ class JointEdgeSource : public EdgeSource {
   std::string missingReason() const override {
     return "the joint state of chain '" + readings_->chainName() + "' lacks the joint or holds NaN";
   }
+  std::string outOfLimitsReason() const override { return readings_->outOfLimitsReason(); }
 
  private:
   std::shared_ptr<JointReadings> readings_;

@@ -103,12 +103,13 @@ enum class LookupStatus {
   Stale,
   Extrapolation,
   Gap,              ///< bracketing samples further apart than max_interpolation_gap
+  OutOfLimits,      ///< a robot joint on the chain beyond its URDF limits (by more than limit_tolerance)
   NonFinite,        ///< the figures overflowed (a covariance near 1e308): never reported as valid
   /// Set by the node's consistency checks on a guarded watch (consistency_check.h), never by the graph.
   Inconsistent,
 };
 /// "OK", "INVALID_ARGUMENT", "UNKNOWN_FRAME", "NOT_CONNECTED", "UNCALIBRATED", "NO_DATA", "MISSING", "STALE",
-/// "EXTRAPOLATION", "GAP", "NON_FINITE", "INCONSISTENT".
+/// "EXTRAPOLATION", "GAP", "OUT_OF_LIMITS", "NON_FINITE", "INCONSISTENT".
 const char* toString(LookupStatus status);
 
 /// What a lookup returns. Valid only when status == Ok (a result is never valid when any edge of its chain

@@ -44,6 +44,9 @@ struct KinematicChainConfig {
   std::string joint_states_topic;  ///< sensor_msgs/JointState
   std::string device;              ///< its device (`devices:`); default: the chain's name (a robot is its own clock)
   double max_age = 0.2;            ///< s, > 0
+  /// rad or m, >= 0: a reading beyond a joint's URDF limits by more than this makes the chain OUT_OF_LIMITS (a
+  /// driver publishing degrees as radians, a wrong joint order) instead of a pose in an impossible place.
+  double limit_tolerance = 0.01;
   std::map<std::string, JointErrorModel> joint_errors;
   StaticEdge attachment;           ///< parent -> root_link (a static edge of the scene)
   std::shared_ptr<const KinematicChain> chain;  ///< loaded at parse time (urdf_file or the reader)
@@ -78,7 +81,8 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
   void attach(FrameGraph& graph);
 
   /// One JointState (names and positions in any order, other joints ignored). A reading that lacks one of the
-  /// chain's joints or holds NaN is a lost sample (the chain is MISSING until a complete one); mismatched
+  /// chain's joints or holds NaN is a lost sample (the chain is MISSING until a complete one), one with a joint
+  /// beyond its URDF limits by more than limit_tolerance likewise (OUT_OF_LIMITS, naming the joint); mismatched
   /// lengths, duplicate names or stamp 0 are rejected; a stamp older than the newest is dropped, one too far
   /// ahead of the clock refused (rejected). `problem` says why (named joint, field, numbers).
   /// time_sigma (s) > 0: the reading's time uncertainty (its device's clock model): each movable joint's reading
@@ -107,6 +111,7 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
   std::size_t readingCount() const override { return buffer_.counters().count; }
   double nearestReadingDistance(Stamp t) const override { return buffer_.nearestDistance(t); }
   const std::string& chainName() const override { return config_.name; }
+  std::string outOfLimitsReason() const override;
 
  private:
   struct Reading {
@@ -114,7 +119,10 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
     bool valid = false;
     std::vector<double> q;              // movable joints in chain order
     std::vector<double> time_variance;  // per movable joint: the motion term's variance (empty = none)
+    bool out_of_limits = false;         // invalid because a joint is beyond its limits (not absent or NaN)
   };
+  /// The first movable joint of q beyond its limits by more than limit_tolerance, as a message; empty when none.
+  std::string limitViolation(const std::vector<double>& q) const;
   JointStateOutcome reject(const std::string& why, std::string* problem);
   std::vector<double> motionVariance(const Reading& r, double time_sigma) const;
 
@@ -123,6 +131,7 @@ class KinematicChainEdges : public JointReadings, public std::enable_shared_from
   std::atomic<std::uint64_t> received_{0}, accepted_{0}, lost_{0}, rejected_{0};
   mutable std::mutex mutex_;  // guards the fields below
   std::string last_problem_;
+  std::string last_out_of_limits_;  // the newest limit violation, for the lookup's message
   Stamp first_stamp_, last_stamp_;
 };
 

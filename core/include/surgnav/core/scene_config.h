@@ -82,6 +82,7 @@
 //       joint_states_topic: /joint_states  # required, sensor_msgs/JointState (names matched, any order)
 //       device: arm              # its clock (default: the chain's name)
 //       max_age: 0.2             # s, > 0
+//       limit_tolerance: 0.01    # rad or m, >= 0: a joint beyond its URDF limits by more = OUT_OF_LIMITS
 //       translation / quaternion | rpy / covariance | sigmas / bounds / placeholder   # T_parent_root_link, as a
 //                                # static edge (default identity, exact); placeholder: a base registration to come
 //       joint_errors:            # per joint, all optional

@@ -39,12 +39,15 @@ struct RegisterRequest {
   std::vector<Vec3> targets;                      ///< m, moving frame
   bool store = false;
   bool fuse = false;                              ///< with store: fuse with the stored registration
+  bool force = false;  ///< with store: store although the residuals contradict fle_rms (audited)
 };
 struct RegisterReply {
   RegistrationResult result;
   UncertainTransform stored_transform;  ///< what was stored (the fused estimate when fused)
   bool fused = false, stored = false;
   double d2 = 0.0, d2_threshold = 0.0;  ///< the fuse test
+  /// Sum of squared residuals over fle_rms^2 / 3 and chi2inv(0.999, 3N - 6); -1 when fle_rms was not given.
+  double plausibility = -1.0, plausibility_limit = 0.0;
   std::string message;
 };
 

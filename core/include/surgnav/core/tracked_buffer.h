@@ -55,7 +55,8 @@ struct BufferRules {
 
 enum class InsertResult { Inserted, RepeatedStampReplaced, DroppedOutOfOrder, TimeJumpCleared, RejectedFuture };
 
-enum class BufferStatus { Ok, NoData, Missing, Stale, Extrapolation, Gap };
+/// OutOfLimits: a Missing whose lost reading was refused for its values (a robot joint beyond its URDF limits).
+enum class BufferStatus { Ok, NoData, Missing, Stale, Extrapolation, Gap, OutOfLimits };
 
 /// Why an evaluation failed, with the numbers the message needs.
 struct BufferFailure {
@@ -173,6 +174,15 @@ class TimeBuffer {
   }
 
   /// A copy of the newest sample (false when empty).
+  /// The sample with exactly this stamp; false when there is none.
+  bool sampleAt(Stamp t, Sample& out) const {
+    std::shared_lock<std::shared_mutex> lock(mutex_);
+    const std::size_t k = lowerBound(t);
+    if (k >= count_ || at(k).stamp != t) return false;
+    out = at(k);
+    return true;
+  }
+
   bool newest(Sample& out) const {
     std::shared_lock<std::shared_mutex> lock(mutex_);
     if (count_ == 0) return false;
