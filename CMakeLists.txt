@@ -26,6 +26,10 @@ find_package(yaml-cpp REQUIRED)
 find_package(urdfdom REQUIRED)
 find_package(orocos_kdl REQUIRED)
 
+# The python package surgnav (src/surgnav: the client, surgnav.client) beside the generated surgnav.msg and
+# surgnav.srv (setup.py; catkin merges the two in the devel and install spaces). Before generate_messages.
+catkin_python_setup()
+
 # Messages and services: every file in msg/ and srv/ is part of the interface.
 file(GLOB SURGNAV_MSG_FILES RELATIVE ${PROJECT_SOURCE_DIR}/msg CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/msg/*.msg)
 file(GLOB SURGNAV_SRV_FILES RELATIVE ${PROJECT_SOURCE_DIR}/srv CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/srv/*.srv)

@@ -6,6 +6,8 @@
 #               doc/consistency.md)
 #   make false-alarms   MINUTES (default 10) of navigation without a bump: the consistency check's false alarms
 #   make bench  build and run the benchmarks, one line "ratio <name> <value>" per comparison
+#   make mutants   the mutation check: deliberate bugs applied one at a time to a scratch copy of the core, each must
+#               be killed by a test (scripts/run_mutants.py; about 15 minutes, not part of CI)
 #   make soak   10 minutes of the load benchmark's load on surgnav_node: RSS and CPU over time (not in CI)
 BUILD_DIR ?= $(CURDIR)/build
 # python3 on PATH may be a pyenv build without the ROS modules: Debian's comes first.
@@ -17,7 +19,7 @@ JOBS ?= 2
 # CI-style `make test` does not change a compile flag and rebuild everything (the configure step is idempotent).
 WERROR_FLAG := $(if $(filter true,$(CI)),-DSURGNAV_WERROR=ON,)
 
-.PHONY: test demo false-alarms bench soak real-data deps configure build clean
+.PHONY: test demo false-alarms bench soak real-data mutants deps configure build clean
 
 deps:
 	@bash scripts/install_deps.sh
@@ -53,6 +55,10 @@ real-data: build
 bench: configure
 	@cmake --build $(BUILD_DIR) --target surgnav_benchmarks -- -j$(JOBS)
 	@bash scripts/run_bench.sh $(BUILD_DIR) $(DEVEL_DIR)
+
+# The mutation check (issue 25): a scratch copy under /tmp, never the working tree. ONLY=name,name runs a subset.
+mutants: deps
+	@/usr/bin/python3 scripts/run_mutants.py $(if $(ONLY),--only $(ONLY),)
 
 # LOAD_DURATION=<s> changes the 600 s.
 soak: configure

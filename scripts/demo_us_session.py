@@ -28,7 +28,8 @@ from geometry_msgs.msg import Point, PoseStamped
 sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))
 import demo_common as dc  # noqa: E402
 import sim_devices as sd  # noqa: E402
-from surgnav.srv import CalibrateUsProbe, LookupPose  # noqa: E402
+from surgnav.client import Client, Error  # noqa: E402
+from surgnav.srv import CalibrateUsProbe  # noqa: E402
 
 NODE = dc.NODE
 RATE = 60.0
@@ -147,10 +148,9 @@ def main():
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rospy.init_node("surgnav_us_demo", disable_signals=True)
-    for name in ("calibrate_us_probe", "lookup"):
-        rospy.wait_for_service(NODE + "/" + name, timeout=60)
+    rospy.wait_for_service(NODE + "/calibrate_us_probe", timeout=60)
     calibrate = rospy.ServiceProxy(NODE + "/calibrate_us_probe", CalibrateUsProbe)
-    lookup = rospy.ServiceProxy(NODE + "/lookup", LookupPose)
+    nav = Client(node=NODE, timeout=60)  # the python client (surgnav.client): numpy in and out
     sim = Simulator(args.seed)
     rospy.sleep(1.0)
     sim.ticker.start()
@@ -173,11 +173,11 @@ def main():
     sim.ticker.stop()
     inside, errors, bounds = 0, [], []
     for k, (_, ns, (u, v), _) in enumerate(sim.taken("lesion")):
-        q = lookup(target_frame="ct", source_frame="us_image", stamp=sd.ros_time(ns), point=Point(u, v, 0.0),
-                   confidence=0.95, pixel=True)
-        if not q.success:
-            dc.fail("lookup of lesion image %d: %s" % (k, q.message))
-        p = np.array([q.point_in_target.x, q.point_in_target.y, q.point_in_target.z])
+        try:
+            q = nav.lookup("ct", "us_image", point=(u, v, 0.0), stamp=sd.ros_time(ns), confidence=0.95, pixel=True)
+        except Error as e:
+            dc.fail("lookup of lesion image %d: %s" % (k, e))
+        p = q.point
         err = float(np.linalg.norm(p - LESION_CT))
         inside += err <= q.bound
         errors.append(err)

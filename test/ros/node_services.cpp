@@ -108,6 +108,12 @@ TEST_F(NodeServices, RegisterPointsKnownAnswerAndStore) {
   srv.request.fle_rms = 0.00025;
   srv.request.store = true;
   expected = surgnav::registerPoints(problemOf(srv.request));
+  if (expected.fle_rms_estimated > srv.request.fle_rms) {
+    // A store never assumes a smaller FLE than the residuals show (CONVENTIONS.md section 9, plausibility).
+    surgnav::RegistrationProblem p = problemOf(srv.request);
+    p.fle_rms = expected.fle_rms_estimated;
+    expected = surgnav::registerPoints(p);
+  }
   res = call("register_points", srv).response;
   expectRegistrationEquals(res, expected);
   EXPECT_TRUE(res.stored);
