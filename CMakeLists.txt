@@ -89,7 +89,9 @@ file(GLOB SURGNAV_IGTL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/igtl/
 add_library(surgnav_igtl ${SURGNAV_IGTL_SOURCES})
 target_include_directories(surgnav_igtl SYSTEM PUBLIC ${OpenIGTLink_INCLUDE_DIRS})
 target_link_libraries(surgnav_igtl PUBLIC surgnav_conversions ${SURGNAV_OPENIGTLINK_LIBRARY} pthread)
-set_source_files_properties(${PROJECT_SOURCE_DIR}/src/igtl/igtl_server.cpp PROPERTIES
+# Everything but the bridge's ROS glue is ROS-free: compiled against the poison headers.
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/igtl/igtl_server.cpp ${PROJECT_SOURCE_DIR}/src/igtl/igtl_wire.cpp
+  ${PROJECT_SOURCE_DIR}/src/igtl/igtl_socket.cpp PROPERTIES
   INCLUDE_DIRECTORIES ${SURGNAV_ROS_POISON_DIR})
 
 # Every src/*.cpp is an executable of the same name; each links only what it uses.

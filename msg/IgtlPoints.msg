@@ -22,3 +22,7 @@ string device_name
 string[] labels
 string[] groups
 geometry_msgs/Point[] points
+# The client's numeric IP address ("127.0.0.1", "::1"): the bridge serves igtl_bind to the clients of
+# igtl_allow (navigation.launch), and every client that reaches it can send POINT lists; check the sender
+# before a registration uses them.
+string sender

@@ -14,6 +14,9 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     ROS_FATAL_STREAM("surgnav_igtl_bridge: " << e.what());
     return 1;
+  } catch (...) {
+    ROS_FATAL_STREAM("surgnav_igtl_bridge: unknown exception");
+    return 1;
   }
   return 0;
 }

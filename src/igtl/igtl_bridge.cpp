@@ -1,5 +1,6 @@
 // surgnav_igtl_bridge's ROS glue (see igtl_bridge.h). Callbacks run on one spinner thread; only onPoints
-// runs on a server thread, and it touches nothing but a publisher (thread-safe in roscpp).
+// runs on a server thread, and it touches nothing but a publisher (thread-safe in roscpp) and constants.
+// Every callback catches what it throws: an exception out of ros::spin would end the bridge.
 #include "surgnav/igtl/igtl_bridge.h"
 
 #include <algorithm>
@@ -11,6 +12,7 @@
 
 #include "surgnav/IgtlPoints.h"
 #include "surgnav/core/errors.h"
+#include "surgnav/igtl/igtl_wire.h"
 #include "surgnav/ros/conversions_geometry.h"
 
 namespace surgnav {
@@ -78,6 +80,12 @@ std::string igtlErrorText(const ErrorBound& msg) {
   return text;
 }
 
+std::string igtlErrorTextForWire(const ErrorBound& msg, bool& truncated) {
+  bool replaced = false;  // an ErrorBound's message may carry any bytes: keep the STRING valid UTF-8
+  return truncateIgtlText(sanitizeIgtlText(igtlErrorText(msg), replaced), kIgtlMaxStringBytes, "... [truncated]",
+                          truncated);
+}
+
 IgtlStamp toIgtlStamp(const ros::Time& t) {
   IgtlStamp s;
   s.sec = t.sec;
@@ -86,6 +94,8 @@ IgtlStamp toIgtlStamp(const ros::Time& t) {
 }
 
 IgtlBridge::IgtlBridge(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
+
+IgtlBridge::~IgtlBridge() { server_.reset(); }
 
 void IgtlBridge::initialize() {
   std::string scene_path;
@@ -127,6 +137,7 @@ void IgtlBridge::initialize() {
 
   IgtlServer::Options options;
   options.port = port;
+  readExposure(options);
   options.on_points = [this](const IgtlPointList& list) { onPoints(list); };
   options.log = [](IgtlServer::LogLevel level, const std::string& text) {
     if (level == IgtlServer::LogLevel::Info) {
@@ -140,7 +151,8 @@ void IgtlBridge::initialize() {
   points_pub_ = pnh_.advertise<IgtlPoints>("igtl/points", 10);
   startServer(options);
   pnh_.setParam("bound_port", server_->port());
-  ROS_INFO_STREAM("surgnav_igtl_bridge: OpenIGTLink server on port " << server_->port() << ", " << watches_.size()
+  ROS_INFO_STREAM("surgnav_igtl_bridge: OpenIGTLink server on " << server_->boundAddress() << " port " << server_->port()
+                                                                << ", " << watches_.size()
                                                                      << " watches of '" << scene_path << "' at <= "
                                                                      << rate_ << " Hz each, from /" << node
                                                                      << "/error_bounds");
@@ -148,6 +160,34 @@ void IgtlBridge::initialize() {
                                     ros::TransportHints().tcpNoDelay());
   tf_static_sub_ = nh_.subscribe("/tf_static", 10, &IgtlBridge::onTfStatic, this);
   image_geometry_sub_ = nh_.subscribe("/" + node + "/image_geometry", 10, &IgtlBridge::onImageGeometry, this);
+}
+
+void IgtlBridge::readExposure(IgtlServer::Options& options) {
+  pnh_.param("igtl_bind", options.bind_address, options.bind_address);
+  std::string allow;
+  pnh_.param("igtl_allow", allow, allow);
+  try {
+    options.allow = parseIgtlAddressList(allow);
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError("parameter '" + pnh_.resolveName("igtl_allow") + "': " + e.what() +
+                      " (expected comma-separated numeric addresses)");
+  }
+  int max_clients = static_cast<int>(options.max_clients);
+  pnh_.param("igtl_max_clients", max_clients, max_clients);
+  if (max_clients < 1 || max_clients > 1000) {
+    throw ConfigError("parameter '" + pnh_.resolveName("igtl_max_clients") + "' must be in 1..1000, got " +
+                      std::to_string(max_clients));
+  }
+  options.max_clients = static_cast<std::size_t>(max_clients);
+  const bool everywhere = options.bind_address == "0.0.0.0" || options.bind_address == "::";
+  if (everywhere && options.allow.empty()) {
+    ROS_WARN_STREAM("surgnav_igtl_bridge: serving every network interface (igtl_bind " << options.bind_address
+                    << ") to any client: every host that reaches this computer receives the poses and can send "
+                       "POINT lists; set igtl_allow to the Slicer computers' addresses");
+  }
+  ROS_INFO_STREAM("surgnav_igtl_bridge: OpenIGTLink exposure: bind " << options.bind_address << ", allow "
+                  << (allow.empty() ? std::string("any client") : allow) << ", at most " << options.max_clients
+                  << " clients");
 }
 
 void IgtlBridge::startServer(const IgtlServer::Options& options) {
@@ -170,6 +210,15 @@ void IgtlBridge::startServer(const IgtlServer::Options& options) {
 }
 
 void IgtlBridge::onErrorBound(const ErrorBound::ConstPtr& msg) {
+  try {
+    handleErrorBound(*msg);
+  } catch (const std::exception& e) {
+    ROS_ERROR_STREAM_THROTTLE(5.0, "surgnav_igtl_bridge: ErrorBound of watch '" << msg->name << "' not sent: " << e.what());
+  }
+}
+
+void IgtlBridge::handleErrorBound(const ErrorBound& bound) {
+  const ErrorBound* msg = &bound;
   const auto it = watches_.find(msg->name);
   if (it == watches_.end()) {
     if (warned_.insert("watch " + msg->name).second) {
@@ -187,39 +236,63 @@ void IgtlBridge::onErrorBound(const ErrorBound::ConstPtr& msg) {
   }
   const IgtlStamp stamp = toIgtlStamp(msg->header.stamp.isZero() ? ros::Time::now() : msg->header.stamp);
   if (valid) server_->sendTransform(s.device, toRigid(msg->transform), stamp);
-  server_->sendString(s.error_device, igtlErrorText(*msg), stamp);
+  bool truncated = false;
+  const std::string text = igtlErrorTextForWire(*msg, truncated);
+  if (truncated && warned_.insert("long text " + msg->name).second) {
+    ROS_WARN_STREAM("surgnav_igtl_bridge: the status text of watch '" << msg->name << "' has more than "
+                                                                       << kIgtlMaxStringBytes
+                                                                       << " bytes (an OpenIGTLink STRING's limit): cut");
+  }
+  server_->sendString(s.error_device, text, stamp);
 }
 
 void IgtlBridge::onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg) {
   for (const geometry_msgs::TransformStamped& t : msg->transforms) {
-    const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
-    const std::string key = parent + "\n" + child;
-    static_edges_[child] = t;
-    const auto previous = sent_static_.find(key);
-    if (previous != sent_static_.end() && same(previous->second, t.transform)) continue;
-    std::string problem;
-    if (!sendStatic(t, problem)) {
-      if (warned_.insert("edge " + key).second) {
-        ROS_WARN_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " not sent: " << problem);
-      }
-      continue;
+    try {  // one edge that fails does not keep the others from Slicer
+      handleStaticEdge(t);
+    } catch (const std::exception& e) {
+      ROS_ERROR_STREAM_THROTTLE(5.0, "surgnav_igtl_bridge: static edge " << t.header.frame_id << " -> "
+                                                                         << t.child_frame_id << " not sent: " << e.what());
     }
-    sent_static_[key] = t.transform;
   }
+}
+
+void IgtlBridge::handleStaticEdge(const geometry_msgs::TransformStamped& t) {
+  const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
+  const std::string key = parent + "\n" + child;
+  static_edges_[child] = t;
+  const auto previous = sent_static_.find(key);
+  if (previous != sent_static_.end() && same(previous->second, t.transform)) return;
+  std::string problem;
+  if (!sendStatic(t, problem)) {
+    if (warned_.insert("edge " + key).second) {
+      ROS_WARN_STREAM("surgnav_igtl_bridge: static edge " << parent << " -> " << child << " not sent: " << problem);
+    }
+    return;
+  }
+  sent_static_[key] = t.transform;
 }
 
 void IgtlBridge::onImageGeometry(const ImageGeometries::ConstPtr& msg) {
   for (const ImageGeometry& g : msg->images) {
-    const std::string frame = stripSlash(g.header.frame_id);
-    const auto old = images_.find(frame);
-    if (old != images_.end() && old->second.pixel_spacing == g.pixel_spacing) continue;
-    images_[frame] = g;
-    // The image edge goes out again with its new scale.
-    const auto edge = static_edges_.find(frame);
-    std::string problem;
-    if (edge != static_edges_.end() && !sendStatic(edge->second, problem)) {
-      ROS_WARN_STREAM("surgnav_igtl_bridge: image edge of " << frame << " not sent: " << problem);
+    try {
+      handleImageGeometry(g);
+    } catch (const std::exception& e) {
+      ROS_ERROR_STREAM_THROTTLE(5.0, "surgnav_igtl_bridge: image geometry of " << g.header.frame_id << ": " << e.what());
     }
+  }
+}
+
+void IgtlBridge::handleImageGeometry(const ImageGeometry& g) {
+  const std::string frame = stripSlash(g.header.frame_id);
+  const auto old = images_.find(frame);
+  if (old != images_.end() && old->second.pixel_spacing == g.pixel_spacing) return;
+  images_[frame] = g;
+  // The image edge goes out again with its new scale.
+  const auto edge = static_edges_.find(frame);
+  std::string problem;
+  if (edge != static_edges_.end() && !sendStatic(edge->second, problem)) {
+    ROS_WARN_STREAM("surgnav_igtl_bridge: image edge of " << frame << " not sent: " << problem);
   }
 }
 
@@ -257,11 +330,21 @@ bool IgtlBridge::sendStatic(const geometry_msgs::TransformStamped& t, std::strin
 }
 
 void IgtlBridge::onPoints(const IgtlPointList& list) {
+  try {  // on a server thread: the server would catch it too, but the message names the list here
+    publishPoints(list);
+  } catch (const std::exception& e) {
+    ROS_ERROR_STREAM("surgnav_igtl_bridge: POINT '" << list.device_name << "' from " << list.sender
+                                                    << " not published: " << e.what());
+  }
+}
+
+void IgtlBridge::publishPoints(const IgtlPointList& list) {
   IgtlPoints msg;
   msg.header.stamp = ros::Time::now();
   msg.header.frame_id = points_frame_;
   msg.sent_stamp = ros::Time(list.stamp.sec, list.stamp.nsec);
   msg.device_name = list.device_name;
+  msg.sender = list.sender;
   for (const IgtlPoint& p : list.points) {
     geometry_msgs::Point q;
     q.x = p.position[0];
@@ -271,7 +354,8 @@ void IgtlBridge::onPoints(const IgtlPointList& list) {
     msg.groups.push_back(p.group);
     msg.points.push_back(q);
   }
-  ROS_INFO_STREAM("surgnav_igtl_bridge: POINT '" << list.device_name << "' from client " << list.client_id << ": "
+  ROS_INFO_STREAM("surgnav_igtl_bridge: POINT '" << list.device_name << "' from client " << list.client_id << " ("
+                                                 << list.sender << " port " << list.sender_port << "): "
                                                  << list.points.size() << " points -> " << pnh_.resolveName("igtl/points")
                                                  << " (frame " << points_frame_ << ")");
   points_pub_.publish(msg);

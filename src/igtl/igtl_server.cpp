@@ -1,55 +1,39 @@
 // OpenIGTLink server (see igtl_server.h): an acceptor thread, and per client a reader and a writer thread.
+// Sockets are ours (igtl_socket.h), the wire format is read by our own code (igtl_wire.h); the OpenIGTLink
+// library packs the messages we send and computes CRCs.
 #include "surgnav/igtl/igtl_server.h"
 
-#include <igtlClientSocket.h>
-#include <igtlMessageHeader.h>
 #include <igtlPointMessage.h>
-#include <igtlServerSocket.h>
 #include <igtlStringMessage.h>
 #include <igtlTransformMessage.h>
 #include <igtl_header.h>
 #include <igtl_point.h>
 #include <igtl_util.h>
-#include <pthread.h>
-#include <signal.h>
+#include <poll.h>
+#include <sys/socket.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <condition_variable>
 #include <cstring>
 #include <deque>
 #include <iostream>
 #include <mutex>
-#include <thread>
+
+#include "surgnav/igtl/igtl_socket.h"
+#include "surgnav/igtl/igtl_wire.h"
 
 namespace surgnav {
 
 namespace {
 
 using Bytes = std::shared_ptr<const std::vector<unsigned char>>;
+using Clock = std::chrono::steady_clock;
 
-constexpr std::size_t kPointElementSize = sizeof(igtl_point_element);  // 136 bytes
-constexpr std::size_t kExtendedHeaderMinSize = 12;                     // header version 2 bodies
-
-/// A write to a closed peer raises SIGPIPE, which kills the process, unless send() passes MSG_NOSIGNAL:
-/// Debian's OpenIGTLink 1.11 does, upstream's Socket::Send has it commented out. Blocked in the threads that
-/// send, SIGPIPE stays pending there and send() fails with EPIPE, whichever library is linked.
-void blockSigpipe() {
-  sigset_t set;
-  sigemptyset(&set);
-  sigaddset(&set, SIGPIPE);
-  pthread_sigmask(SIG_BLOCK, &set, nullptr);
-}
-
-/// The header's timestamp is 32.32 fixed point. OpenIGTLink 1.11's igtl_nanosec_to_frac / igtl_frac_to_nanosec
-/// are off by up to tens of ns; these are exact to the nearest unit both ways.
-std::uint32_t fracFromNanoseconds(std::uint32_t nsec) {
-  return static_cast<std::uint32_t>(((std::uint64_t(nsec) << 32) + 500000000u) / 1000000000u);
-}
-std::uint32_t nanosecondsFromFrac(std::uint32_t frac) {
-  return static_cast<std::uint32_t>(std::min<std::uint64_t>((std::uint64_t(frac) * 1000000000u + (1ull << 31)) >> 32, 999999999u));
-}
+constexpr std::size_t kSkipChunk = 64 * 1024;  // bodies we do not keep are read in chunks of this size
+constexpr int kMaxBackoffMs = 1000;            // longest pause after a failed accept()
 
 Bytes packed(igtl::MessageBase* message) {
   message->Pack();
@@ -65,7 +49,7 @@ void setHeader(igtl::MessageBase* message, const std::string& device_name, const
   }
   if (stamp.nsec >= 1000000000u) throw std::invalid_argument("IgtlStamp nsec must be < 1e9");
   message->SetDeviceName(device_name.c_str());
-  message->SetTimeStamp(stamp.sec, fracFromNanoseconds(stamp.nsec));
+  message->SetTimeStamp(stamp.sec, igtlFracFromNanoseconds(stamp.nsec));
 }
 
 void checkLength(const std::string& value, std::size_t max, const std::string& what) {
@@ -75,15 +59,52 @@ void checkLength(const std::string& value, std::size_t max, const std::string& w
   }
 }
 
-std::uint32_t bigEndian32(const unsigned char* p) {
-  return (std::uint32_t(p[0]) << 24) | (std::uint32_t(p[1]) << 16) | (std::uint32_t(p[2]) << 8) | p[3];
-}
-std::uint16_t bigEndian16(const unsigned char* p) { return std::uint16_t((p[0] << 8) | p[1]); }
-
-std::string fieldString(const char* field, std::size_t size) { return std::string(field, strnlen(field, size)); }
-
 bool printable(const std::string& s) {
   return std::all_of(s.begin(), s.end(), [](char c) { return c >= 0x20 && c < 0x7f; });
+}
+
+std::string textForLog(const std::string& raw) {
+  bool replaced = false;
+  return sanitizeIgtlText(raw, replaced);
+}
+
+std::string describe(const igtl_net::Endpoint& e) {
+  return (e.address.find(':') != std::string::npos ? "[" + e.address + "]" : e.address) + ":" +
+         std::to_string(e.port);
+}
+
+/// At most one log line per `period` for a repeated event; the line says how many were not logged.
+class LogThrottle {
+ public:
+  /// True when this occurrence is to be logged; `suffix` then counts the ones suppressed since the last.
+  bool admit(std::string& suffix) {
+    const auto now = Clock::now();
+    if (logged_once_ && now - last_ < std::chrono::seconds(1)) {
+      ++suppressed_;
+      return false;
+    }
+    suffix = suppressed_ ? " (" + std::to_string(suppressed_) + " more since the last report)" : "";
+    logged_once_ = true;
+    last_ = now;
+    suppressed_ = 0;
+    return true;
+  }
+
+ private:
+  bool logged_once_ = false;
+  Clock::time_point last_{};
+  std::uint64_t suppressed_ = 0;
+};
+
+/// what() of the exception being handled (call inside a catch block).
+std::string currentExceptionText() {
+  try {
+    throw;
+  } catch (const std::exception& e) {
+    return e.what();
+  } catch (...) {
+    return "unknown exception";
+  }
 }
 
 }  // namespace
@@ -92,14 +113,19 @@ bool isValidIgtlDeviceName(const std::string& name) {
   return !name.empty() && name.size() <= IGTL_HEADER_NAME_SIZE && printable(name);
 }
 
+std::vector<std::string> parseIgtlAddressList(const std::string& comma_separated) {
+  return igtl_net::parseAddressList(comma_separated);
+}
+
 // ------------------------------------------------------------------------------------------------------
 struct IgtlServer::Impl {
-  enum class CloseKind { Normal, Slow, Malformed };
+  enum class CloseKind { Normal, Slow, Malformed, TimedOut };
 
   struct Client {
     int id = 0;
-    igtl::ClientSocket::Pointer socket;
-    std::mutex mutex;  // guards queue, queued_bytes, close_reason
+    igtl_net::Fd fd;  // closed when the last reference goes, after both threads are joined
+    igtl_net::Endpoint peer;
+    std::mutex mutex;  // guards queue, queued_bytes
     std::condition_variable wake;
     std::deque<Bytes> queue;
     std::size_t queued_bytes = 0;
@@ -109,8 +135,8 @@ struct IgtlServer::Impl {
   };
 
   Options options;
-  igtl::ServerSocket::Pointer server;
-  int bound_port = 0;
+  igtl_net::Fd listener;
+  igtl_net::Endpoint bound;
   std::atomic<bool> stopping{false};
 
   mutable std::mutex mutex;  // guards clients, latched, next_id; taken before a Client::mutex
@@ -119,14 +145,20 @@ struct IgtlServer::Impl {
   int next_id = 1;
 
   std::atomic<std::uint64_t> accepted{0}, closed{0}, dropped_slow{0}, malformed{0}, queued{0}, skipped{0},
-      point_lists{0};
+      point_lists{0}, refused_not_allowed{0}, refused_full{0}, timed_out{0}, reaped{0}, accept_errors{0},
+      thread_failures{0}, callback_exceptions{0};
+  LogThrottle refusal_log, accept_error_log;  // acceptor thread only
   std::thread acceptor;
 
-  void log(LogLevel level, const std::string& text) const {
-    if (options.log) {
-      options.log(level, text);
-    } else {
-      std::cerr << "[igtl] " << text << std::endl;
+  /// Never throws: it is called from the catch blocks of the threads.
+  void log(LogLevel level, const std::string& text) const noexcept {
+    try {
+      if (options.log) {
+        options.log(level, text);
+      } else {
+        std::cerr << "[igtl] " << text << std::endl;
+      }
+    } catch (...) {
     }
   }
 
@@ -142,8 +174,10 @@ struct IgtlServer::Impl {
     ++closed;
     if (kind == CloseKind::Slow) ++dropped_slow;
     if (kind == CloseKind::Malformed) ++malformed;
+    if (kind == CloseKind::TimedOut) ++timed_out;
     log(kind == CloseKind::Normal ? LogLevel::Info : LogLevel::Warn,
-        "client " + std::to_string(c.id) + " disconnected: " + reason);
+        "client " + std::to_string(c.id) + " (" + describe(c.peer) + ") disconnected: " + reason);
+    ::shutdown(c.fd.get(), SHUT_RDWR);  // last (counted and logged first): the peer sees the close now
   }
 
   /// Queues `message` for a client; false when that would exceed the client's queue limit.
@@ -183,37 +217,57 @@ struct IgtlServer::Impl {
   }
 
   // --- reading -------------------------------------------------------------------------------------
-  enum class ReadResult { Ok, Eof, Stopped };
+  enum class ReadResult { Ok, Eof, Stopped, TimedOut };
 
-  /// Reads exactly n bytes, waking every poll interval (the receive timeout) to look at the stop flags.
-  ReadResult readExact(Client& c, unsigned char* buffer, std::size_t n) {
+  /// The deadline of one message: armed by its first byte (a client idle between messages has none).
+  struct Deadline {
+    bool armed = false;
+    Clock::time_point at{};
+  };
+
+  /// Reads exactly n bytes, waking every poll interval to look at the stop flags and the deadline.
+  ReadResult readExact(Client& c, unsigned char* buffer, std::size_t n, Deadline& deadline) {
     std::size_t got = 0;
     while (got < n) {
       if (stopping || c.closing) return ReadResult::Stopped;
-      const int chunk = static_cast<int>(std::min<std::size_t>(n - got, 1 << 20));
-      const int r = c.socket->Receive(buffer + got, chunk, 0);
+      int wait_ms = options.poll_interval_ms;
+      if (deadline.armed) {
+        const auto left = std::chrono::ceil<std::chrono::milliseconds>(deadline.at - Clock::now()).count();
+        if (left <= 0) return ReadResult::TimedOut;
+        wait_ms = static_cast<int>(std::min<long long>(wait_ms, left));
+      }
+      const int ready = igtl_net::waitFor(c.fd.get(), POLLIN, wait_ms);
+      if (ready < 0) return ReadResult::Eof;
+      if (ready == 0) continue;
+      const ssize_t r = ::recv(c.fd.get(), buffer + got, std::min<std::size_t>(n - got, 1 << 20), MSG_DONTWAIT);
       if (r > 0) {
         got += static_cast<std::size_t>(r);
+        if (!deadline.armed) {
+          deadline.armed = true;
+          deadline.at = Clock::now() + std::chrono::milliseconds(options.message_timeout_ms);
+        }
       } else if (r == 0 || (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) {
-        return ReadResult::Eof;  // closed or reset (Receive returns -1 for every error)
-      }  // else the receive timeout: look at the flags again
+        return ReadResult::Eof;  // closed or reset
+      }
     }
     return ReadResult::Ok;
   }
 
-  /// Reads a body of `size` bytes (into `body` when given, else discarded) and returns its CRC-64.
-  ReadResult readBody(Client& c, std::uint64_t size, std::vector<unsigned char>* body, igtl_uint64& crc) {
+  /// Reads a body of `size` bytes, into `body` when given (its size is capped before this is called), else
+  /// through `chunk` and discarded; returns its CRC-64 in `crc`.
+  ReadResult readBody(Client& c, std::uint64_t size, std::vector<unsigned char>* body,
+                      std::vector<unsigned char>& chunk, Deadline& deadline, igtl_uint64& crc) {
     crc = crc64(nullptr, 0, 0ULL);
     if (body) {
-      body->resize(size);
-      const ReadResult r = readExact(c, body->data(), size);
-      if (r == ReadResult::Ok && options.check_crc) crc = crc64(body->data(), size, crc);
+      body->resize(static_cast<std::size_t>(size));
+      const ReadResult r = readExact(c, body->data(), body->size(), deadline);
+      if (r == ReadResult::Ok && options.check_crc) crc = crc64(body->data(), body->size(), crc);
       return r;
     }
-    std::vector<unsigned char> chunk(std::min<std::uint64_t>(size, 64 * 1024));
+    if (chunk.empty()) chunk.resize(kSkipChunk);
     for (std::uint64_t left = size; left > 0;) {
       const std::size_t n = static_cast<std::size_t>(std::min<std::uint64_t>(left, chunk.size()));
-      const ReadResult r = readExact(c, chunk.data(), n);
+      const ReadResult r = readExact(c, chunk.data(), n, deadline);
       if (r != ReadResult::Ok) return r;
       if (options.check_crc) crc = crc64(chunk.data(), n, crc);
       left -= n;
@@ -221,158 +275,203 @@ struct IgtlServer::Impl {
     return ReadResult::Ok;
   }
 
-  void readLoop(Client& c) {
-    blockSigpipe();
-    std::vector<unsigned char> body;
+  /// Closes the client for a read that did not complete; false when the read did complete.
+  bool closeOnFailedRead(Client& c, ReadResult r, const Deadline& deadline, const std::string& what) {
+    if (r == ReadResult::Ok) return false;
+    if (r == ReadResult::Eof) {
+      close(c, deadline.armed ? "connection closed by the client inside " + what : "connection closed by the client",
+            CloseKind::Normal);
+    } else if (r == ReadResult::TimedOut) {
+      close(c, what + " not complete within " + std::to_string(options.message_timeout_ms) +
+                   " ms of its first byte (message_timeout_ms)", CloseKind::TimedOut);
+    }
+    return true;
+  }
+
+  /// A header that cannot be served; empty when it is acceptable.
+  std::string headerProblem(const IgtlHeader& h, const std::string& device) const {
+    if (h.version != 1 && h.version != 2) {
+      return "malformed header: version " + std::to_string(h.version) + " (expected 1 or 2)";
+    }
+    if (h.type.empty() || !printable(h.type)) return "malformed header: message type is not printable ASCII";
+    const std::uint64_t cap = igtlBodySizeCap(h.type, options.max_body_size);
+    if (h.body_size > cap) {
+      return "malformed header: " + h.type + " '" + device + "' body size " + std::to_string(h.body_size) +
+             " bytes exceeds the limit of " + std::to_string(cap) + " for " + h.type;
+    }
+    return "";
+  }
+
+  void readMessages(Client& c) {
+    std::vector<unsigned char> body, chunk;
     while (!stopping && !c.closing) {
-      unsigned char raw[IGTL_HEADER_SIZE];
-      ReadResult r = readExact(c, raw, IGTL_HEADER_SIZE);
-      if (r == ReadResult::Eof) close(c, "connection closed by the client", CloseKind::Normal);
-      if (r != ReadResult::Ok) break;
-      igtl_header h;
-      std::memcpy(&h, raw, IGTL_HEADER_SIZE);
-      igtl_header_convert_byte_order(&h);
-      const std::string type = fieldString(h.name, IGTL_HEADER_TYPE_SIZE);
-      const std::string device = fieldString(h.device_name, IGTL_HEADER_NAME_SIZE);
-      if (h.version != 1 && h.version != 2) {
-        close(c, "malformed header: version " + std::to_string(h.version) + " (expected 1 or 2)", CloseKind::Malformed);
+      Deadline deadline;
+      unsigned char raw[kIgtlHeaderSize];
+      if (closeOnFailedRead(c, readExact(c, raw, kIgtlHeaderSize, deadline), deadline, "a message header")) break;
+      const IgtlHeader h = parseIgtlHeader(raw);
+      const std::string device = textForLog(h.device_name);
+      const std::string problem = headerProblem(h, device);
+      if (!problem.empty()) {
+        close(c, problem, CloseKind::Malformed);
         break;
       }
-      if (type.empty() || !printable(type) || !printable(device)) {
-        close(c, "malformed header: message type is not printable ASCII", CloseKind::Malformed);
-        break;
-      }
-      if (h.body_size > options.max_body_size) {
-        close(c, "malformed header: " + type + " '" + device + "' body size " + std::to_string(h.body_size) +
-                     " bytes exceeds the limit of " + std::to_string(options.max_body_size),
-              CloseKind::Malformed);
-        break;
-      }
-      const bool keep = type == "POINT";
+      const bool keep = h.type == "POINT";
       igtl_uint64 crc = 0;
-      r = readBody(c, h.body_size, keep ? &body : nullptr, crc);
-      if (r == ReadResult::Eof) close(c, "connection closed by the client inside a message", CloseKind::Normal);
-      if (r != ReadResult::Ok) break;
+      const ReadResult r = readBody(c, h.body_size, keep ? &body : nullptr, chunk, deadline, crc);
+      if (closeOnFailedRead(c, r, deadline, h.type + " '" + device + "'")) break;
       if (options.check_crc && crc != h.crc) {
-        close(c, "bad CRC in " + type + " '" + device + "'", CloseKind::Malformed);
+        close(c, "bad CRC in " + h.type + " '" + device + "'", CloseKind::Malformed);
         break;
       }
       if (!keep) {
         ++skipped;  // STATUS, GET_*, CAPABILITY, IMAGE, ...: not for us
         continue;
       }
-      std::string error;
-      IgtlPointList list;
-      if (parsePoints(raw, h, body, list, error)) {
-        list.client_id = c.id;
-        ++point_lists;
-        if (options.on_points) options.on_points(list);
-      } else {
-        ++skipped;
-        log(LogLevel::Warn, "client " + std::to_string(c.id) + ": POINT '" + device + "' skipped: " + error);
-      }
+      receivePoints(c, h, body);
+      if (body.capacity() > kSkipChunk) std::vector<unsigned char>().swap(body);  // hold no big buffer idle
     }
+  }
+
+  void receivePoints(Client& c, const IgtlHeader& h, const std::vector<unsigned char>& body) {
+    const std::string who = "client " + std::to_string(c.id) + " (" + describe(c.peer) + ")";
+    std::string error;
+    std::vector<std::string> warnings;
+    IgtlPointList list;
+    const bool ok = parseIgtlPointBody(h, body.data(), body.size(), list, error, warnings);
+    for (const std::string& w : warnings) log(LogLevel::Warn, who + ": POINT '" + list.device_name + "': " + w);
+    if (!ok) {
+      ++skipped;
+      log(LogLevel::Warn, who + ": POINT '" + textForLog(h.device_name) + "' skipped: " + error);
+      return;
+    }
+    list.client_id = c.id;
+    list.sender = c.peer.address;
+    list.sender_port = c.peer.port;
+    ++point_lists;
+    if (!options.on_points) return;
+    try {
+      options.on_points(list);
+    } catch (...) {
+      ++callback_exceptions;
+      log(LogLevel::Error, who + ": POINT '" + list.device_name + "' handler failed: " + currentExceptionText());
+    }
+  }
+
+  /// A thread's body: whatever it throws closes that client, never the process.
+  void guarded(Client& c, const char* what, void (Impl::*body)(Client&)) {
+    std::string failure;
+    try {
+      (this->*body)(c);
+      return;
+    } catch (...) {
+      failure = std::string(what) + " failed: " + currentExceptionText();
+    }
+    log(LogLevel::Error, "client " + std::to_string(c.id) + ": " + failure);
+    close(c, failure, CloseKind::Normal);
+  }
+
+  void readLoop(Client& c) {
+    guarded(c, "reader", &Impl::readMessages);
     c.reader_done = true;
   }
 
-  /// Decodes a POINT body with OpenIGTLink's PointMessage; header version 2 bodies (OpenIGTLink 3) carry an
-  /// extended header before and metadata after the content, which are stripped.
-  static bool parsePoints(const unsigned char* raw_header, const igtl_header& h, const std::vector<unsigned char>& body,
-                          IgtlPointList& list, std::string& error) {
-    std::size_t offset = 0, size = body.size();
-    if (h.version == 2) {
-      if (size < kExtendedHeaderMinSize) return (error = "header version 2 body shorter than its extended header", false);
-      const std::size_t ext = bigEndian16(&body[0]), meta_header = bigEndian16(&body[2]), meta = bigEndian32(&body[4]);
-      if (ext < kExtendedHeaderMinSize || ext + meta_header + meta > size) {
-        return (error = "inconsistent extended header (sizes " + std::to_string(ext) + ", " +
-                        std::to_string(meta_header) + ", " + std::to_string(meta) + " in a body of " +
-                        std::to_string(size) + " bytes)",
-                false);
+  // --- writing -------------------------------------------------------------------------------------
+  enum class SendResult { Ok, Stopped, TimedOut, Failed };
+
+  /// Sends all n bytes; TimedOut when nothing is accepted for send_timeout_ms.
+  SendResult sendAll(Client& c, const unsigned char* data, std::size_t n, int& error) {
+    std::size_t sent = 0;
+    auto progress = Clock::now();
+    while (sent < n) {
+      if (stopping || c.closing) return SendResult::Stopped;
+      const int ready = igtl_net::waitFor(c.fd.get(), POLLOUT, options.poll_interval_ms);
+      if (ready < 0) return (error = errno, SendResult::Failed);
+      if (ready > 0) {
+        const ssize_t r = ::send(c.fd.get(), data + sent, n - sent, MSG_NOSIGNAL | MSG_DONTWAIT);
+        if (r > 0) {
+          sent += static_cast<std::size_t>(r);
+          progress = Clock::now();
+          continue;
+        }
+        if (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) return (error = errno, SendResult::Failed);
       }
-      offset = ext;
-      size -= ext + meta_header + meta;
+      if (Clock::now() - progress > std::chrono::milliseconds(options.send_timeout_ms)) return SendResult::TimedOut;
     }
-    if (size % kPointElementSize != 0) {
-      return (error = "body of " + std::to_string(size) + " bytes is not a whole number of " +
-                      std::to_string(kPointElementSize) + "-byte point elements",
-              false);
-    }
-    // A version 1 header for the content alone: PointMessage unpacks the body the header announces.
-    igtl_header v1;
-    std::memcpy(&v1, raw_header, IGTL_HEADER_SIZE);
-    igtl_header_convert_byte_order(&v1);
-    v1.version = 1;
-    v1.body_size = size;
-    igtl_header_convert_byte_order(&v1);
-
-    igtl::MessageHeader::Pointer header = igtl::MessageHeader::New();
-    header->InitPack();
-    std::memcpy(header->GetPackPointer(), &v1, IGTL_HEADER_SIZE);
-    header->Unpack();
-    igtl::PointMessage::Pointer message = igtl::PointMessage::New();
-    message->SetMessageHeader(header);
-    message->AllocatePack();
-    if (size > 0) std::memcpy(message->GetPackBodyPointer(), body.data() + offset, size);
-    // The CRC of the whole body was checked on receipt (when enabled); 0 = do not check it again.
-    if (size > 0 && !(message->Unpack(0) & igtl::MessageHeader::UNPACK_BODY)) return (error = "cannot unpack", false);
-
-    list.device_name = fieldString(h.device_name, IGTL_HEADER_NAME_SIZE);
-    list.stamp.sec = static_cast<std::uint32_t>(h.timestamp >> 32);
-    list.stamp.nsec = nanosecondsFromFrac(static_cast<std::uint32_t>(h.timestamp & 0xffffffffu));
-    list.points.clear();
-    const int n = size > 0 ? message->GetNumberOfPointElement() : 0;
-    for (int i = 0; i < n; ++i) {
-      igtl::PointElement::Pointer e;
-      message->GetPointElement(i, e);
-      IgtlPoint p;
-      p.name = e->GetName();
-      p.group = e->GetGroupName();
-      p.owner = e->GetOwner();
-      igtlFloat32 x, y, z;
-      e->GetPosition(x, y, z);
-      p.position = {{x * 1e-3, y * 1e-3, z * 1e-3}};  // mm on the wire -> m
-      p.radius = e->GetRadius() * 1e-3;
-      e->GetRGBA(p.rgba.data());
-      list.points.push_back(std::move(p));
-    }
-    return true;
+    return SendResult::Ok;
   }
 
-  // --- writing -------------------------------------------------------------------------------------
-  void writeLoop(Client& c) {
-    blockSigpipe();
+  void writeMessages(Client& c) {
     while (true) {
       Bytes next;
       {
         std::unique_lock<std::mutex> lock(c.mutex);
         c.wake.wait_for(lock, std::chrono::milliseconds(options.poll_interval_ms),
                         [&] { return stopping || c.closing || !c.queue.empty(); });
-        if (stopping || c.closing) break;
+        if (stopping || c.closing) return;
         if (c.queue.empty()) continue;
         next = c.queue.front();
         c.queue.pop_front();
         c.queued_bytes -= next->size();
       }
-      if (!c.socket->Send(next->data(), static_cast<int>(next->size()))) {
-        const int error = errno;
-        if (error == EAGAIN || error == EWOULDBLOCK) {
-          close(c, "send timed out (nothing accepted for " + std::to_string(options.send_timeout_ms) +
-                       " ms: the client does not read)", CloseKind::Slow);
-        } else {
-          close(c, std::string("send failed (") + std::strerror(error) + ")", CloseKind::Normal);
-        }
-        break;
+      int error = 0;
+      const SendResult r = sendAll(c, next->data(), next->size(), error);
+      if (r == SendResult::Stopped) return;
+      if (r == SendResult::TimedOut) {
+        close(c, "send timed out (nothing accepted for " + std::to_string(options.send_timeout_ms) +
+                     " ms: the client does not read)", CloseKind::Slow);
+        return;
+      }
+      if (r == SendResult::Failed) {
+        close(c, std::string("send failed (") + std::strerror(error) + ")", CloseKind::Normal);
+        return;
       }
     }
+  }
+
+  void writeLoop(Client& c) {
+    guarded(c, "writer", &Impl::writeMessages);
     c.writer_done = true;
   }
 
   // --- accepting and reaping -----------------------------------------------------------------------
-  void addClient(const igtl::ClientSocket::Pointer& socket) {
-    socket->SetReceiveTimeout(options.poll_interval_ms);
-    socket->SetSendTimeout(options.send_timeout_ms);
+  std::thread startThread(std::function<void()> body) {
+    return options.start_thread ? options.start_thread(std::move(body)) : std::thread(std::move(body));
+  }
+
+  void logRefusal(const std::string& text) {
+    std::string suffix;
+    if (refusal_log.admit(suffix)) log(LogLevel::Warn, text + suffix);
+  }
+
+  /// Applies the allow-list and the client cap, then starts the client; `fd` is closed at once if refused.
+  void admit(igtl_net::Fd fd, const igtl_net::Endpoint& peer) {
+    if (!options.allow.empty() && std::find(options.allow.begin(), options.allow.end(), peer.address) == options.allow.end()) {
+      ++refused_not_allowed;
+      logRefusal("refused a connection from " + describe(peer) + ": address not in the allow-list (igtl_allow)");
+      return;
+    }
+    std::size_t active = 0, total = 0;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      total = clients.size();
+      for (const auto& c : clients) active += c->closing ? 0 : 1;
+    }
+    // The cap counts clients being served; closing ones (threads ending, not yet reaped) do not keep a
+    // reconnecting Slicer out, but they count against a hard bound of 2 max_clients, so threads stay bounded.
+    if (active >= options.max_clients || total >= 2 * options.max_clients) {
+      ++refused_full;
+      logRefusal("refused a connection from " + describe(peer) + ": " + std::to_string(active) +
+                 " clients connected, the most allowed (igtl_max_clients " + std::to_string(options.max_clients) +
+                 ")" + (active < options.max_clients ? ", " + std::to_string(total - active) + " still closing" : ""));
+      return;
+    }
+    addClient(std::move(fd), peer);
+  }
+
+  void addClient(igtl_net::Fd fd, const igtl_net::Endpoint& peer) {
     auto c = std::make_shared<Client>();
-    c->socket = socket;
+    c->fd = std::move(fd);
+    c->peer = peer;
     std::size_t count = 0, replayed = 0;
     {
       std::lock_guard<std::mutex> lock(mutex);
@@ -382,44 +481,102 @@ struct IgtlServer::Impl {
         c->queue.push_back(entry.second);
         c->queued_bytes += entry.second->size();
       }
-      clients.push_back(c);
-      Client* raw = c.get();
-      c->reader = std::thread([this, raw] { readLoop(*raw); });
-      c->writer = std::thread([this, raw] { writeLoop(*raw); });
-      for (const auto& other : clients) count += other->closing ? 0 : 1;
+      clients.push_back(c);  // from here on reap() owns it, whatever happens below
+      count = clients.size();
     }
     ++accepted;
-    log(LogLevel::Info, "client " + std::to_string(c->id) + " connected (" + std::to_string(count) + " connected, " +
-                            std::to_string(replayed) + " latched messages replayed)");
+    Client* raw = c.get();
+    if (!startClientThread(*c, c->reader, c->reader_done, [this, raw] { readLoop(*raw); }, "reader")) {
+      c->writer_done = true;  // never started
+      return;
+    }
+    if (!startClientThread(*c, c->writer, c->writer_done, [this, raw] { writeLoop(*raw); }, "writer")) return;
+    log(LogLevel::Info, "client " + std::to_string(c->id) + " connected from " + describe(peer) + " (" +
+                            std::to_string(count) + " connected, " + std::to_string(replayed) +
+                            " latched messages replayed)");
   }
 
-  /// Joins and closes clients whose threads ended (all of them when stopping).
+  /// Starts one of a client's threads; on failure the client is closed and that thread's `done` flag set.
+  bool startClientThread(Client& c, std::thread& slot, std::atomic<bool>& done, std::function<void()> body,
+                         const char* what) {
+    try {
+      slot = startThread(std::move(body));
+      return true;
+    } catch (...) {
+      ++thread_failures;
+      done = true;
+      const std::string failure = std::string("its ") + what + " thread could not start (" + currentExceptionText() + ")";
+      log(LogLevel::Error, "client " + std::to_string(c.id) + " (" + describe(c.peer) + "): " + failure);
+      close(c, failure, CloseKind::Normal);
+      return false;
+    }
+  }
+
+  /// Joins and drops clients whose threads ended (all of them when stopping). Each client is taken out of
+  /// the list and joined exactly once: the test "finished" is evaluated once per client.
   void reap(bool all) {
-    std::vector<std::shared_ptr<Client>> done;
+    std::vector<std::shared_ptr<Client>> done, remaining;
     {
       std::lock_guard<std::mutex> lock(mutex);
-      auto finished = [&](const std::shared_ptr<Client>& c) { return all || (c->reader_done && c->writer_done); };
-      for (const auto& c : clients)
-        if (finished(c)) done.push_back(c);
-      clients.erase(std::remove_if(clients.begin(), clients.end(), finished), clients.end());
+      for (auto& c : clients) {
+        ((all || (c->reader_done && c->writer_done)) ? done : remaining).push_back(std::move(c));
+      }
+      clients.swap(remaining);
     }
     for (const auto& c : done) {
       if (all) close(*c, "server shutting down", CloseKind::Normal);
       c->wake.notify_all();
       if (c->reader.joinable()) c->reader.join();
       if (c->writer.joinable()) c->writer.join();
-      c->socket->CloseSocket();
+      ++reaped;
     }
   }
 
-  void acceptLoop() {
-    blockSigpipe();
-    while (!stopping) {
-      igtl::ClientSocket::Pointer socket = server->WaitForConnection(static_cast<unsigned long>(options.poll_interval_ms));
-      if (socket.IsNotNull() && socket->GetConnected()) addClient(socket);
-      reap(false);
+  /// Sleeps `ms`, in poll intervals so that stopping is not delayed.
+  void pause(int ms) {
+    for (auto end = Clock::now() + std::chrono::milliseconds(ms); !stopping && Clock::now() < end;) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(std::min(ms, options.poll_interval_ms)));
     }
-    reap(true);
+  }
+
+  /// One round: reap, then wait for and admit one connection. An accept() error pauses, doubling up to 1 s:
+  /// EMFILE leaves the connection pending, so poll() would report it at once again (a busy loop).
+  void acceptOnce(int& backoff_ms) {
+    reap(false);
+    igtl_net::Endpoint peer;
+    int error = 0;
+    const int fd = igtl_net::acceptWithin(listener.get(), options.poll_interval_ms, peer, error);
+    if (fd >= 0) {
+      backoff_ms = 0;
+      admit(igtl_net::Fd(fd), peer);
+      return;
+    }
+    if (error == 0) return;  // timeout
+    ++accept_errors;
+    backoff_ms = std::min(backoff_ms > 0 ? 2 * backoff_ms : 50, kMaxBackoffMs);
+    std::string suffix;
+    if (accept_error_log.admit(suffix)) {
+      log(LogLevel::Error, std::string("accepting a connection failed: ") + std::strerror(error) + "; retrying in " +
+                               std::to_string(backoff_ms) + " ms" + suffix);
+    }
+    pause(backoff_ms);
+  }
+
+  void acceptLoop() {
+    int backoff_ms = 0;
+    while (!stopping) {
+      try {
+        acceptOnce(backoff_ms);
+      } catch (...) {  // e.g. bad_alloc: the server goes on
+        log(LogLevel::Error, "acceptor: " + currentExceptionText());
+        pause(options.poll_interval_ms);
+      }
+    }
+    try {
+      reap(true);
+    } catch (...) {
+      log(LogLevel::Error, "acceptor: shutting the clients down failed");
+    }
   }
 };
 
@@ -428,23 +585,28 @@ IgtlServer::IgtlServer(Options options) : impl_(std::make_unique<Impl>()) {
   if (options.port < 0 || options.port > 65535) throw IgtlServerError("port " + std::to_string(options.port) + " out of range");
   if (options.send_timeout_ms <= 0) throw IgtlServerError("send_timeout_ms must be > 0");
   if (options.poll_interval_ms <= 0) throw IgtlServerError("poll_interval_ms must be > 0");
-  impl_->options = std::move(options);
-  impl_->server = igtl::ServerSocket::New();
-  if (impl_->server->CreateServer(impl_->options.port) != 0) {
-    throw IgtlServerError("cannot listen on TCP port " + std::to_string(impl_->options.port) +
-                          " (in use by another program or a previous instance?)");
+  if (options.message_timeout_ms <= 0) throw IgtlServerError("message_timeout_ms must be > 0");
+  if (options.max_clients < 1) throw IgtlServerError("max_clients must be >= 1");
+  if (options.listen_backlog < 1) throw IgtlServerError("listen_backlog must be >= 1");
+  try {
+    for (std::string& a : options.allow) a = igtl_net::canonicalAddress(a);
+    impl_->listener = igtl_net::listenOn(options.bind_address, options.port, options.listen_backlog);
+  } catch (const std::exception& e) {
+    throw IgtlServerError(e.what());
   }
-  impl_->bound_port = impl_->server->GetServerPort();
+  impl_->options = std::move(options);
+  impl_->bound = igtl_net::localEndpoint(impl_->listener.get());
   impl_->acceptor = std::thread([this] { impl_->acceptLoop(); });
 }
 
 IgtlServer::~IgtlServer() {
   impl_->stopping = true;
   if (impl_->acceptor.joinable()) impl_->acceptor.join();
-  impl_->server->CloseSocket();
 }
 
-int IgtlServer::port() const { return impl_->bound_port; }
+int IgtlServer::port() const { return impl_->bound.port; }
+
+std::string IgtlServer::boundAddress() const { return impl_->bound.address; }
 
 std::size_t IgtlServer::clientCount() const {
   std::lock_guard<std::mutex> lock(impl_->mutex);
@@ -461,6 +623,13 @@ IgtlServer::Stats IgtlServer::stats() const {
   s.messages_queued = impl_->queued;
   s.messages_skipped = impl_->skipped;
   s.point_lists_received = impl_->point_lists;
+  s.clients_refused_not_allowed = impl_->refused_not_allowed;
+  s.clients_refused_full = impl_->refused_full;
+  s.clients_timed_out = impl_->timed_out;
+  s.clients_reaped = impl_->reaped;
+  s.accept_errors = impl_->accept_errors;
+  s.thread_start_failures = impl_->thread_failures;
+  s.callback_exceptions = impl_->callback_exceptions;
   return s;
 }
 
@@ -479,9 +648,12 @@ void IgtlServer::sendTransform(const std::string& device_name, const IgtlRigid& 
 }
 
 void IgtlServer::sendString(const std::string& device_name, const std::string& text, const IgtlStamp& stamp, bool latch) {
-  if (text.size() > 65535) throw std::invalid_argument("STRING of " + std::to_string(text.size()) + " bytes (max 65535)");
+  if (text.size() > kIgtlMaxStringBytes) {
+    throw std::invalid_argument("STRING of " + std::to_string(text.size()) + " bytes (max 65535)");
+  }
   igtl::StringMessage::Pointer m = igtl::StringMessage::New();
   setHeader(m, device_name, stamp);
+  if (!printable(text)) m->SetEncoding(106);  // MIBenum UTF-8 (the default, 3, is US-ASCII)
   m->SetString(text.c_str());
   impl_->broadcast(packed(m), latch ? "STRING/" + device_name : "");
 }

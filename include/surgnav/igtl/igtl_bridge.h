@@ -12,10 +12,16 @@
 //   TRANSFORM <Child>To<Parent> (T_parent_child, mm), e.g. CtToPatientRef; an ultrasound image frame's edge carries
 //   its pixel scale in the matrix, as PLUS's ImageToProbe does (UsImageToUsProbe: pixels (u, v, 0, 1) to the probe
 //   in mm; columns R e_x sx, R e_y sy, R e_z (sx + sy) / 2 in mm/pixel), from the node's ~image_geometry;
-// - POINT lists from clients on ~igtl/points (surgnav/IgtlPoints, metres, frame ~points_frame).
+// - POINT lists from clients on ~igtl/points (surgnav/IgtlPoints, metres, frame ~points_frame, `sender` = the
+//   client's address).
 // Parameters (private): scene (required, the node's scene file), navigation_node (default "surgnav"),
-// igtl_port (default 18944; 0 = any free port, the bound one is set as ~bound_port), rate (Hz, > 0,
-// default 50), points_frame (default "ct"), bind_timeout (s, default 90: how long to retry a port in use).
+// igtl_port (default 18944; 0 = any free port, the bound one is set as ~bound_port), igtl_bind (default
+// "127.0.0.1": this computer only; "0.0.0.0" serves the network), igtl_allow (comma-separated numeric client
+// addresses; empty = any that reaches igtl_bind), igtl_max_clients (default 8), rate (Hz, > 0, default 50),
+// points_frame (default "ct"), bind_timeout (s, default 90: how long to retry a port in use).
+//
+// No exception leaves a callback (ros::spin would end the bridge): each is caught and logged. A status text
+// longer than a STRING holds (65 535 bytes) is cut, with a warning.
 #pragma once
 
 #include <chrono>
@@ -49,9 +55,17 @@ std::string igtlErrorText(const ErrorBound& msg);
 /// A ROS time as the wire's stamp (negative or zero times map to 0).
 IgtlStamp toIgtlStamp(const ros::Time& t);
 
+/// The STRING text of an ErrorBound cut to what a STRING holds (65 535 bytes, at a UTF-8 character
+/// boundary, ending in "... [truncated]"); `truncated` says whether it was cut.
+std::string igtlErrorTextForWire(const ErrorBound& msg, bool& truncated);
+
 class IgtlBridge {
  public:
   IgtlBridge(ros::NodeHandle nh, ros::NodeHandle pnh);
+  /// Stops the server (joining its threads) before any member its callbacks use is destroyed.
+  ~IgtlBridge();
+  IgtlBridge(const IgtlBridge&) = delete;
+  IgtlBridge& operator=(const IgtlBridge&) = delete;
 
   /// Reads the parameters and the scene, checks every device name, starts the server, subscribes and
   /// advertises. Throws ConfigError (naming the parameter or watch) or IgtlServerError (port).
@@ -64,13 +78,19 @@ class IgtlBridge {
   };
 
   void onErrorBound(const ErrorBound::ConstPtr& msg);
+  void handleErrorBound(const ErrorBound& msg);
   void onTfStatic(const tf2_msgs::TFMessage::ConstPtr& msg);
+  void handleStaticEdge(const geometry_msgs::TransformStamped& t);
   void onImageGeometry(const ImageGeometries::ConstPtr& msg);
+  void handleImageGeometry(const ImageGeometry& g);
   /// Sends one static edge (scaled when its child is an image frame); false with `problem` when it cannot.
   bool sendStatic(const geometry_msgs::TransformStamped& t, std::string& problem);
   void onPoints(const IgtlPointList& list);
+  void publishPoints(const IgtlPointList& list);
   /// Starts the server, retrying for ~bind_timeout s while the port is taken.
   void startServer(const IgtlServer::Options& options);
+  /// igtl_bind, igtl_allow, igtl_max_clients into `options` (ConfigError naming the parameter).
+  void readExposure(IgtlServer::Options& options);
 
   ros::NodeHandle nh_, pnh_;
   SceneConfig scene_;
@@ -81,9 +101,11 @@ class IgtlBridge {
   std::map<std::string, geometry_msgs::TransformStamped> static_edges_;  // by child: the last of /tf_static
   std::map<std::string, ImageGeometry> images_;                         // by image frame
   std::set<std::string> warned_;                          // one warning per unknown watch / unsendable edge
-  std::unique_ptr<IgtlServer> server_;
   ros::Subscriber error_bounds_sub_, tf_static_sub_, image_geometry_sub_;
-  ros::Publisher points_pub_;
+  ros::Publisher points_pub_;  // used by the server's reader threads (onPoints)
+  // Last: destroyed first, so its reader threads are joined while points_pub_ and the rest still exist (the
+  // destructor also resets it explicitly).
+  std::unique_ptr<IgtlServer> server_;
 };
 
 }  // namespace surgnav
