@@ -260,6 +260,7 @@ TEST_F(IgtlBridgeTest, PointListArrivesOnTopicInMetres) {
   EXPECT_GE(m.header.stamp, before);
   EXPECT_LE(m.header.stamp, ros::Time::now());
   EXPECT_EQ(m.device_name, "CtFiducials");
+  EXPECT_EQ(m.sender, "127.0.0.1");  // the client's address (CONVENTIONS.md section 9)
   ASSERT_EQ(m.points.size(), 4u);
   ASSERT_EQ(m.labels.size(), 4u);
   for (int i = 0; i < 4; ++i) {
