@@ -2,7 +2,8 @@
 # make fuzz (doc/reliability.md, "Sanitizers and fuzzing"): builds the libFuzzer targets of test/fuzz with clang 14
 # (-fsanitize=fuzzer,address,undefined) in build-fuzz/ (devel-fuzz/ beside it) and runs each for FUZZ_SECONDS.
 #
-#   scripts/run_fuzz.sh [target ...]        (default: fuzz_scene_config fuzz_calibration_file fuzz_conversions)
+#   scripts/run_fuzz.sh [target ...]        (default: fuzz_scene_config fuzz_calibration_file fuzz_conversions
+#                                            fuzz_igtl_wire)
 #
 # The seeds in test/fuzz/corpus/<target>/ are copied into build-fuzz/corpus/<target>/ (kept between runs, so later
 # runs start from what earlier ones found); new corpus entries are written there, never into the repository.
@@ -27,7 +28,7 @@ clang=${CLANG_VERSION:-14}
 build="$repo/build-fuzz"
 devel="$repo/devel-fuzz"
 targets=("$@")
-[ ${#targets[@]} -eq 0 ] && targets=(fuzz_scene_config fuzz_calibration_file fuzz_conversions)
+[ ${#targets[@]} -eq 0 ] && targets=(fuzz_scene_config fuzz_calibration_file fuzz_conversions fuzz_igtl_wire)
 
 for t in "${targets[@]}"; do
   [ -f "$repo/test/fuzz/$t.cpp" ] || { echo "run_fuzz.sh: no fuzz target '$t' (test/fuzz/$t.cpp)" >&2; exit 2; }
@@ -67,7 +68,9 @@ for t in "${targets[@]}"; do
   max_len=${FUZZ_MAX_LEN:-$([ "$t" = fuzz_conversions ] && echo 4096 || echo 16384)}
   args=(-max_total_time="$seconds" -timeout="$timeout" -rss_limit_mb="$rss" -max_len="$max_len"
         -artifact_prefix="$findings/" -print_final_stats=1)
-  [ "$t" != fuzz_conversions ] && [ -f "$repo/test/fuzz/yaml.dict" ] && args+=(-dict="$repo/test/fuzz/yaml.dict")
+  case "$t" in  # the YAML dictionary helps the two text parsers only
+    fuzz_scene_config|fuzz_calibration_file) [ -f "$repo/test/fuzz/yaml.dict" ] && args+=(-dict="$repo/test/fuzz/yaml.dict") ;;
+  esac
   start=$(date +%s)
   # The fuzzers open no files of their own; run them from the build directory (crash files go to $findings).
   ( cd "$build" && ASAN_OPTIONS="detect_leaks=1:print_summary=1" UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1" \

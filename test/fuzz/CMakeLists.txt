@@ -11,6 +11,12 @@ foreach(name fuzz_scene_config fuzz_calibration_file)
   list(APPEND SURGNAV_FUZZERS ${name})
 endforeach()
 
+# The OpenIGTLink wire decoder the server applies to clients' bytes: its one source file (standard library only).
+add_executable(fuzz_igtl_wire EXCLUDE_FROM_ALL fuzz_igtl_wire.cpp ${PROJECT_SOURCE_DIR}/src/igtl/igtl_wire.cpp)
+target_include_directories(fuzz_igtl_wire BEFORE PRIVATE ${SURGNAV_ROS_POISON_DIR} ${PROJECT_SOURCE_DIR}/include)
+target_link_libraries(fuzz_igtl_wire surgnav_core)  # fuzz_common.h's error types
+list(APPEND SURGNAV_FUZZERS fuzz_igtl_wire)
+
 if(TARGET surgnav_ros)
   add_executable(fuzz_conversions EXCLUDE_FROM_ALL fuzz_conversions.cpp)
   target_include_directories(fuzz_conversions SYSTEM PRIVATE ${catkin_INCLUDE_DIRS})
