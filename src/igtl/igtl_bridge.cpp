@@ -191,8 +191,8 @@ void IgtlBridge::readExposure(IgtlServer::Options& options) {
 }
 
 void IgtlBridge::startServer(const IgtlServer::Options& options) {
-  // OpenIGTLink binds without SO_REUSEADDR: after a restart, the previous instance's connections hold the
-  // port in TIME_WAIT for up to a minute. Wait for it rather than give up at once.
+  // The port may still be taken by a previous instance that is closing (the server sets SO_REUSEADDR, so
+  // TIME_WAIT connections do not hold it). Wait for it rather than give up at once.
   double bind_timeout = 90.0;
   pnh_.param("bind_timeout", bind_timeout, bind_timeout);
   const ros::WallTime end = ros::WallTime::now() + ros::WallDuration(std::max(bind_timeout, 0.0));

@@ -160,9 +160,10 @@ TEST(IgtlHostileClients, EachTypeHasItsCapCheckedBeforeTheBody) {
       EXPECT_TRUE(rawClosedByPeer(fd, 2.0)) << c.type << " of " << c.size << " bytes was accepted";
     } else {  // under the cap: read (and skipped), and the stream stays in step
       const std::vector<unsigned char> body(c.size, 0x5a);
+      const std::size_t before = points.size();
       ASSERT_TRUE(rawSend(fd, message(c.type, "Cap", body)));
       ASSERT_TRUE(rawSend(fd, message("POINT", "After", pointElement("P", "", "", 1, 2, 3))));
-      EXPECT_TRUE(points.waitCount(points.size() + 1)) << c.type << " of " << c.size << " bytes";
+      EXPECT_TRUE(points.waitCount(before + 1)) << c.type << " of " << c.size << " bytes";
       EXPECT_FALSE(rawClosedByPeer(fd, 0.1));
     }
     ::close(fd);

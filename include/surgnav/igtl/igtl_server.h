@@ -5,11 +5,12 @@
 //   admits only the addresses of Options::allow (empty = any that reaches the bind address) and at most
 //   Options::max_clients at once; a connection refused for either reason is closed at once and logged.
 // - Several clients may connect and leave at any time. Each has a reader and a writer thread (at most
-//   max_clients served, and 2 max_clients counting those whose threads are still ending); an acceptor thread accepts and reaps, and survives every failure (a thread
-//   that cannot start closes that client; EMFILE backs off instead of spinning). The send*() calls pack the
-//   message once, queue it for every client and return: a slow client never blocks the caller. A client
-//   whose queue grows past Options::max_queued_bytes, or whose socket accepts nothing for
-//   Options::send_timeout_ms, is disconnected (and logged).
+//   max_clients served, 2 max_clients counting those whose threads are still ending); an acceptor thread
+//   accepts and reaps, and survives every failure (a thread that cannot start closes that client; EMFILE
+//   backs off instead of spinning). The send*() calls pack the message once, queue it for every client and
+//   return: a slow client never blocks the caller. A client whose queue grows past
+//   Options::max_queued_bytes, or whose socket accepts nothing for Options::send_timeout_ms, is
+//   disconnected (and logged).
 // - Latched messages (static edges) are replayed to every new client before anything else it receives.
 // - From clients: POINT lists go to Options::on_points in METRES; STATUS, GET_*, CAPABILITY and every other
 //   type are read and skipped by their body size. A malformed header (version other than 1 or 2, a type that
