@@ -164,6 +164,14 @@ void IgtlBridge::initialize() {
 
 void IgtlBridge::readExposure(IgtlServer::Options& options) {
   pnh_.param("igtl_bind", options.bind_address, options.bind_address);
+  // A bad address is a configuration error now, not a port "in use" retried for bind_timeout.
+  try {
+    const std::vector<std::string> bind = parseIgtlAddressList(options.bind_address);
+    if (bind.size() != 1) throw std::invalid_argument("'" + options.bind_address + "' is not one address");
+  } catch (const std::invalid_argument& e) {
+    throw ConfigError("parameter '" + pnh_.resolveName("igtl_bind") + "': " + e.what() +
+                      " (expected a numeric address: 127.0.0.1, 0.0.0.0 or one interface's)");
+  }
   std::string allow;
   pnh_.param("igtl_allow", allow, allow);
   try {
