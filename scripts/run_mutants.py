@@ -41,9 +41,8 @@ MUTANTS = [
      "a.mean = UncertainTransform::fromMessage(R, t, C + scatter / n);", "a.mean = UncertainTransform::fromMessage(R, t, C);",
      "StillWindow*"),
     ("lambda_max_is_trace_over_3", "core/src/error_bounds.cpp",
-     "double largestSymmetricEigenvalue(const Mat3& S) { return largestEigenvalue(S); }",
-     "double largestSymmetricEigenvalue(const Mat3& S) { return S.trace() / 3.0; }",
-     "ErrorBounds*:ErrorFigures*"),
+     "double largestEigenvalue(const Mat3& S) {\n", "double largestEigenvalue(const Mat3& S) {\n  return S.trace() / 3.0;\n",
+     "ErrorBounds*"),
     ("joint_limit_check_off", "core/src/kinematic_edges.cpp",
      "if (v < l.lower - config_.limit_tolerance || v > l.upper + config_.limit_tolerance) {", "if (false) {",
      "KinematicEdges*"),
@@ -51,7 +50,8 @@ MUTANTS = [
      "const bool implausible = reply.plausibility > reply.plausibility_limit;", "const bool implausible = false;",
      "NavigationSession*"),
     ("audit_failure_ignored", "core/src/calibration_store.cpp",
-     "if (audit_errors_ != audit_errors_before) {", "if (false) {",
+     "    if (audit_errors_ != before_intent) {\n      return finish(false, names +",
+     "    if (false) {\n      return finish(false, names +",
      "CalibrationStore*"),
     ("lookup_stamp_rounded_to_microseconds", "core/src/frame_graph_lookup.cpp",
      "  out.stamp = t_query;", "  out.stamp = Stamp::fromNs(t_query.ns() / 1000 * 1000);",
@@ -101,6 +101,10 @@ def main():
     repo = os.path.realpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     os.makedirs(args.scratch, exist_ok=True)
     src = copy_sources(repo, args.scratch)
+    # The real-data fixtures sit beside the repository (../shared/data/real, read by the core's tests).
+    shared = os.path.join(args.scratch, "shared")
+    if not os.path.exists(shared) and os.path.isdir(os.path.join(repo, "..", "shared")):
+        os.symlink(os.path.realpath(os.path.join(repo, "..", "shared")), shared)
     build = os.path.join(args.scratch, "build")
     env_cmake = ["env", "-i", "HOME=" + args.scratch, "PATH=/usr/bin:/bin"]
     t0 = time.time()

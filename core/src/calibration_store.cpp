@@ -217,17 +217,17 @@ void CalibrationStore::announceLocked() {
 void CalibrationStore::auditLocked(const std::string& service, const std::string& caller, const StaticEdge* old_edge,
                                    const StaticEdge* new_edge, bool store, bool accepted, const std::string& message) {
   auditLineLocked(service, caller, new_edge ? jsonString(new_edge->parent + " -> " + new_edge->child) : "null",
-                  jsonEdge(old_edge), jsonEdge(new_edge), store, accepted, message);
+                  jsonEdge(old_edge), jsonEdge(new_edge), store, accepted ? "accepted" : "refused", message);
 }
 
 void CalibrationStore::auditLineLocked(const std::string& service, const std::string& caller, const std::string& what,
                                        const std::string& old_json, const std::string& new_json, bool store,
-                                       bool accepted, const std::string& message) {
+                                       const char* result, const std::string& message) {
   if (path_.empty()) return;
   const std::string line = "{\"time\": " + jsonString(isoTimestampUtc()) + ", \"caller\": " + jsonString(caller) +
                            ", \"service\": " + jsonString(service) + ", \"edge\": " + what + ", \"old\": " + old_json +
                            ", \"new\": " + new_json + ", \"store\": " + (store ? "true" : "false") + ", \"result\": " +
-                           jsonString(accepted ? "accepted" : "refused") + ", \"message\": " + jsonString(message) + "}";
+                           jsonString(result) + ", \"message\": " + jsonString(message) + "}";
   std::string error;
   if (!appendLine(auditPath(), line, error)) ++audit_errors_;
 }
@@ -265,6 +265,21 @@ WriteResult CalibrationStore::writeAll(const std::vector<WriteRequest>& requests
       validateLocked(r.edge, r.store, true);
     } catch (const Error& e) {
       return finish(false, e.what());
+    }
+  }
+  // The audit first: the intent of every edge, before anything changes. A write that cannot be audited is not made
+  // (a crash after the save then still leaves its line; the outcome line follows in finish()).
+  if (!path_.empty()) {
+    const std::uint64_t before_intent = audit_errors_;
+    for (std::size_t k = 0; k < requests.size(); ++k) {
+      auditLineLocked(requests[k].service, requests[k].caller,
+                      jsonString(requests[k].edge.parent + " -> " + requests[k].edge.child),
+                      jsonEdge(old[k] ? &*old[k] : nullptr), jsonEdge(&requests[k].edge), requests[k].store, "intent",
+                      "");
+    }
+    if (audit_errors_ != before_intent) {
+      return finish(false, names + " NOT applied: the audit line could not be written to '" + auditPath() +
+                               "' (a write that cannot be audited is not made); nothing changed");
     }
   }
   CalibrationData before = data_;
@@ -379,7 +394,7 @@ WriteResult CalibrationStore::writeDeviceClock(const std::string& caller, const 
     result.accepted = accepted;
     result.message = message;
     auditLineLocked("calibrate_time_offset", caller, jsonString("device " + clock.name), jsonClock(old ? &*old : nullptr),
-                    jsonClock(&clock), true, accepted, message);
+                    jsonClock(&clock), true, accepted ? "accepted" : "refused", message);
     return result;
   };
   const std::string what = "clock of device '" + clock.name + "'";
@@ -388,6 +403,13 @@ WriteResult CalibrationStore::writeDeviceClock(const std::string& caller, const 
   }
   if (locked_) return finish(false, what + ": refused, the node is locked (write-protected)");
   if (path_.empty()) return finish(false, what + ": no calibration file is configured: nothing can be persisted");
+  const std::uint64_t before_intent = audit_errors_;
+  auditLineLocked("calibrate_time_offset", caller, jsonString("device " + clock.name), jsonClock(old ? &*old : nullptr),
+                  jsonClock(&clock), true, "intent", "");
+  if (audit_errors_ != before_intent) {
+    return finish(false, what + " NOT stored: the audit line could not be written to '" + auditPath() +
+                             "' (a write that cannot be audited is not made)");
+  }
   CalibrationData candidate = data_;
   candidate.upsertDevice(clock);
   try {

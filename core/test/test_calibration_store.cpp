@@ -44,10 +44,11 @@ StaticEdge edge(const std::string& parent, const std::string& child, double x) {
   return e;
 }
 
-std::size_t lineCount(const std::string& path) {
+/// Lines of a file (containing `part`, when given).
+std::size_t lineCount(const std::string& path, const std::string& part = "") {
   std::ifstream in(path);
   std::size_t n = 0;
-  for (std::string line; std::getline(in, line);) ++n;
+  for (std::string line; std::getline(in, line);) n += line.find(part) != std::string::npos;
   return n;
 }
 
@@ -328,5 +329,25 @@ TEST(CalibrationStore, ConcurrentWritersLeaveGraphFileAndAnnouncementInAgreement
   const double graph_x = f.graph->lookup("ct", "lesion").T_target_source.translation().x();
   EXPECT_NEAR(loadCalibrationFile(path).find("lesion")->translation().x(), graph_x, 0.0);
   EXPECT_NEAR(last_announced.translation().x(), graph_x, 0.0);
-  EXPECT_EQ(lineCount(path + ".audit"), 1000u);
+  EXPECT_EQ(lineCount(path + ".audit", "\"result\": \"accepted\""), 1000u);
+  EXPECT_EQ(lineCount(path + ".audit", "\"result\": \"intent\""), 1000u);  // each written before its change
+}
+
+TEST(CalibrationStore, AWriteThatCannotBeAuditedIsNotMade) {
+  // A full disk or a read-only audit: here the audit path is a directory, so no line can be appended.
+  TempDir dir;
+  const std::string path = dir.path() + "/cal.yaml";
+  Fixture f(path);
+  ASSERT_TRUE(f.write(edge("ct", "lesion", 0.01), true).accepted);
+  ASSERT_EQ(std::remove((path + ".audit").c_str()), 0);
+  ASSERT_EQ(mkdir((path + ".audit").c_str(), 0755), 0);
+  for (bool store : {true, false}) {
+    const WriteResult r = f.write(edge("ct", "lesion", 0.02), store);
+    EXPECT_FALSE(r.accepted);
+    EXPECT_NE(r.message.find("audit line could not be written"), std::string::npos) << r.message;
+    EXPECT_NE(r.message.find("nothing changed"), std::string::npos) << r.message;
+  }
+  EXPECT_NEAR(f.graph->lookup("ct", "lesion").T_target_source.translation().x(), 0.01, 0.0);  // not applied
+  EXPECT_NEAR(loadCalibrationFile(path).find("lesion")->translation().x(), 0.01, 0.0);      // not saved
+  EXPECT_GE(f.store.auditErrors(), 2u);
 }

@@ -1,6 +1,11 @@
 // Error bounds: the chi-square quantile, rms / bound / worst case on analytic covariances, bad confidence.
 #include <gtest/gtest.h>
 
+#include <random>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+
 #include "surgnav/core/error_bounds.h"
 #include "surgnav/core/errors.h"
 #include "surgnav/core/rotation.h"
@@ -32,6 +37,28 @@ TEST(ErrorBounds, FiguresOfADiagonalCovariance) {
   EXPECT_NEAR(confidenceBound(S, 0.95), std::sqrt(7.814728 * 9e-6), 1e-8);
   const ErrorFigures f = errorFigures(S, Vec3(3e-3, 4e-3, 0), 0.95);
   EXPECT_NEAR(f.worst_case, 5e-3, 1e-15);
+}
+
+TEST(ErrorBounds, TheBoundUsesTheLargestEigenvalueOfAnyCovariance) {
+  // Against Eigen's iterative solver (an independent computation), on seeded random covariances with correlations,
+  // nearly equal and widely spread eigenvalues: bound = sqrt(chi2inv(c, 3) lambda_max), never the trace's share.
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int k = 0; k < 500; ++k) {
+    Mat3 A;
+    for (int i = 0; i < 9; ++i) A(i / 3, i % 3) = u(rng);
+    const Eigen::HouseholderQR<Mat3> qr(A);
+    const Mat3 Q = qr.householderQ();
+    const Vec3 lambda = Vec3(std::pow(10.0, 3 * u(rng)), std::pow(10.0, 3 * u(rng)), std::pow(10.0, 3 * u(rng))) *
+                        (k % 5 == 0 ? 0.0 : 1e-6);
+    Mat3 S = Q * (k % 7 == 0 ? Vec3(2e-6, 2e-6 * (1 + 1e-9), 1e-6) : lambda).asDiagonal() * Q.transpose();
+    S = (0.5 * (S + S.transpose())).eval();
+    Eigen::SelfAdjointEigenSolver<Mat3> eig(S, Eigen::EigenvaluesOnly);
+    const double want = eig.eigenvalues().maxCoeff();
+    EXPECT_NEAR(largestSymmetricEigenvalue(S), want, 1e-12 * std::max(S.norm(), 1e-30)) << S;
+    EXPECT_NEAR(confidenceBound(S, 0.95), std::sqrt(chi2inv3(0.95) * std::max(want, 0.0)),
+                1e-9 * std::sqrt(std::max(S.norm(), 1e-30)));
+  }
 }
 
 TEST(ErrorBounds, TipReportOfAnEdgeWithOnlyRotationErrorIsTheLeverArm) {

@@ -29,9 +29,40 @@ TEST(StillWindow, CompletesAfterTheDurationOfStillSamplesAndAverages) {
   EXPECT_EQ(a.samples, static_cast<std::size_t>(n));
   EXPECT_NEAR(a.last_stamp - a.first_stamp, 1.0, 1e-9);
   EXPECT_LT((a.mean - sum / n).norm(), 1e-15);
-  // The per-sample covariance is kept whole; the scatter of the mean is added.
-  EXPECT_GE(a.covariance(0, 0), C(0, 0));
-  EXPECT_LT(a.covariance(0, 0), C(0, 0) + 1e-9);
+  // The per-sample covariance is kept whole; the scatter of the mean is added: C + S / n with S the sample
+  // covariance (computed here from the samples themselves).
+  Mat3 S = Mat3::Zero();
+  std::mt19937 again(3);
+  std::normal_distribution<double> g2(0.0, 0.05e-3);
+  for (int k = 0; k < n; ++k) {
+    const Vec3 x = Vec3(0.1, 0.2, 0.3) + Vec3(g2(again), g2(again), g2(again));
+    S += (x - a.mean) * (x - a.mean).transpose();
+  }
+  S /= (n - 1.0);
+  EXPECT_LT((a.covariance - (C + S / n)).norm(), 1e-12 * C.norm());
+  EXPECT_GT((S / n).norm(), 1e-3 * C.norm());  // the scatter term is large enough to be seen
+}
+
+TEST(StillWindow, AveragedTransformsCarryTheScatterOfTheirMean) {
+  // Exact samples (zero covariance) scattered about a mean: the average's covariance is the scatter alone, S / n
+  // (translation block, message convention; the rotations are equal, so the rotation block is zero).
+  const std::vector<Vec3> t = {Vec3(0.1, 0.2, 0.3), Vec3(0.1012, 0.1995, 0.3003), Vec3(0.0991, 0.2004, 0.2998),
+                               Vec3(0.1004, 0.2011, 0.3009), Vec3(0.0997, 0.1990, 0.2994)};
+  const Mat3 R = matrixFromRpy(0.3, -0.2, 0.9);
+  std::vector<UncertainTransform> samples;
+  Vec3 mean = Vec3::Zero();
+  for (const Vec3& x : t) {
+    samples.push_back(UncertainTransform(R, x));
+    mean += x / static_cast<double>(t.size());
+  }
+  Mat3 S = Mat3::Zero();
+  for (const Vec3& x : t) S += (x - mean) * (x - mean).transpose();
+  S /= (t.size() - 1.0);
+  const TransformAverage a = averageTransforms(samples);
+  const Mat6 C = a.mean.messageCovariance();
+  EXPECT_LT(((C.topLeftCorner<3, 3>() - S / static_cast<double>(t.size())).norm()), 1e-9 * S.norm());
+  EXPECT_LT((C.bottomRightCorner<3, 3>().norm()), 1e-20);
+  EXPECT_LT((a.mean.translation() - mean).norm(), 1e-15);
 }
 
 TEST(StillWindow, MotionBreaksTheWindowAndResetStartsOver) {

@@ -64,6 +64,26 @@ TEST(TrackedBody, AcceptedSampleCarriesTheMarkerModelCovariance) {
   EXPECT_EQ(f.pointer.health().accepted, 1u);
 }
 
+TEST(TrackedBody, TheMarkerCovarianceTurnsWithTheBody) {
+  // An isotropic FLE does not care how the tool is held: the same tool turned by R has, in the tracker frame, the
+  // covariance of the unturned one turned by R, C(R) = B C(I) B^T with B = diag(R, R) (message convention
+  // [dt; dtheta], parent frame). A model left in the body frame (not rotated) or rotated the wrong way fails this
+  // at any R but the identity; the pointer's markers are anisotropic, so C(I) is not rotation invariant.
+  Fixture f;
+  ASSERT_EQ(f.pointer.ingest(*f.graph, f.message(100.0)), SampleOutcome::Accepted);
+  const Mat6 C_identity = f.graph->lookup("tracker", "pointer").T_target_source.messageCovariance();
+  const Eigen::Quaterniond q(matrixFromRpy(0.7, -0.4, 1.9));
+  TrackerMessage m = f.message(100.01);
+  m.q_xyzw = Eigen::Vector4d(q.x(), q.y(), q.z(), q.w());
+  ASSERT_EQ(f.pointer.ingest(*f.graph, m), SampleOutcome::Accepted);
+  const Mat6 C_turned = f.graph->lookup("tracker", "pointer").T_target_source.messageCovariance();
+  Mat6 B = Mat6::Zero();
+  B.topLeftCorner<3, 3>() = B.bottomRightCorner<3, 3>() = q.toRotationMatrix();
+  const Mat6 expected = B * C_identity * B.transpose();
+  EXPECT_LT((C_turned - expected).norm(), 1e-9 * expected.norm()) << "turned:\n" << C_turned << "\nexpected:\n" << expected;
+  EXPECT_GT((C_turned - C_identity).norm(), 0.1 * C_identity.norm());  // the test can tell the two apart
+}
+
 TEST(TrackedBody, FrameIdRules) {
   Fixture f;
   f.frame_id = "";  // older bridges: empty frame_id

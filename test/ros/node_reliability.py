@@ -221,6 +221,8 @@ class TestReliability(unittest.TestCase):
         self.assertEqual(xs, [x_graph])
         with open(self.calibration + '.audit') as f:
             lines = [json.loads(line) for line in f]
+        self.assertEqual(len([l for l in lines if l['result'] == 'intent']), 1000)  # written before each change
+        lines = [l for l in lines if l['result'] != 'intent']
         self.assertEqual(len(lines), 1000)
         self.assertTrue(all(l['caller'] == rospy.get_name() for l in lines), lines[0])
 
@@ -243,7 +245,7 @@ class TestReliability(unittest.TestCase):
             self.assertTrue(os.path.exists(self.calibration + suffix), suffix)
         self.assertFalse(os.path.exists(self.calibration + '.bak.6'))
         with open(self.calibration + '.audit') as f:
-            lines = [json.loads(line) for line in f]
+            lines = [json.loads(line) for line in f if '"result": "intent"' not in line]
         services = [l['service'] for l in lines]
         self.assertEqual(services.count('lock'), 2)
         refused = [l for l in lines if l['result'] == 'refused']

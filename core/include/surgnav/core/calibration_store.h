@@ -11,8 +11,9 @@
 //   - with store: a calibration file is configured, and the parent survives a restart (a scene frame or the child
 //     of a stored edge, not a frame created with store: false);
 //   - not while locked.
-// Order of a write: validate -> persist (when store; a failed save changes nothing) -> apply to the graph ->
-// on_change callback -> audit line. If the graph refused the edge after it was persisted (it cannot, the rules
+// Order of a write: validate -> audit intent line (one per edge; if it cannot be written the write is refused and
+// nothing changes) -> persist (when store; a failed save changes nothing) -> apply to the graph -> on_change
+// callback -> audit outcome line. If the graph refused the edge after it was persisted (it cannot, the rules
 // above are the graph's), the previous file content is saved back and nothing changes.
 //
 // Start-up (load): every stored entry that passes the rules (with the entries applied before it; entries are
@@ -21,9 +22,11 @@
 // kept as it is (the skipped entry stays in it until a write of the same child replaces it).
 //
 // Audit: every write, accepted or refused, and every lock change appends one JSON line to <calibration_file>.audit
-// (time, caller id, service, edge, old and new value, store, result, message). Without a calibration file there
-// is no audit file (the node logs instead). A failed audit append does not undo the write; it is reported in the
-// result message and by auditErrors().
+// (time, caller id, service, edge, old and new value, store, result, message); a write that passed validation has
+// an "intent" line before it (result "intent"), so a crash between the save and the outcome still leaves the
+// change audited. Without a calibration file there is no audit file (the node logs instead). A write whose intent
+// line cannot be written is refused (disk full, a read-only directory); a failed outcome line, after the change, is
+// reported in the result message and by auditErrors().
 //
 // Thread safety: every public member may be called from any thread; writes are serialised by one mutex, so the
 // graph, the file and the announced edges always agree.
@@ -135,9 +138,10 @@ class CalibrationStore {
   void announceLocked();
   void auditLocked(const std::string& service, const std::string& caller, const StaticEdge* old_edge,
                    const StaticEdge* new_edge, bool store, bool accepted, const std::string& message);
-  /// One audit line; `what`, `old_json`, `new_json` are JSON values.
+  /// One audit line; `what`, `old_json`, `new_json` are JSON values; result "intent" (written before a write
+  /// changes anything: its failure refuses the write), "accepted" or "refused".
   void auditLineLocked(const std::string& service, const std::string& caller, const std::string& what,
-                       const std::string& old_json, const std::string& new_json, bool store, bool accepted,
+                       const std::string& old_json, const std::string& new_json, bool store, const char* result,
                        const std::string& message);
   std::optional<StaticEdge> liveEdgeLocked(const std::string& child) const;
 
