@@ -73,17 +73,25 @@ def run(cmd, cwd=None, timeout=None):
 
 
 def copy_sources(repo, scratch):
-    """The tracked and untracked-not-ignored files of the working tree (as they are), into scratch/src."""
+    """The tracked and untracked-not-ignored files of the working tree (as they are), into scratch/src. A file whose
+    content the copy already holds is left alone, one that differs is written anew (a fresh mtime), so the scratch
+    build that survives between runs rebuilds exactly what changed, also after a mutation was restored."""
     src = os.path.join(scratch, "src")
-    if os.path.isdir(src):
-        shutil.rmtree(src)
     files = run(["git", "-C", repo, "ls-files", "-z", "--cached", "--others", "--exclude-standard"]).stdout.split("\0")
     for f in filter(None, files):
         if not os.path.isfile(os.path.join(repo, f)):
             continue  # deleted in the working tree
+        with open(os.path.join(repo, f), "rb") as fh:
+            data = fh.read()
         dst = os.path.join(src, f)
+        if os.path.isfile(dst):
+            with open(dst, "rb") as fh:
+                if fh.read() == data:
+                    continue
         os.makedirs(os.path.dirname(dst), exist_ok=True)
-        shutil.copy2(os.path.join(repo, f), dst)
+        with open(dst, "wb") as fh:
+            fh.write(data)
+        shutil.copymode(os.path.join(repo, f), dst)
     return src
 
 

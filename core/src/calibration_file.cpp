@@ -143,6 +143,22 @@ uint32_t crc32(const std::string& bytes) {
   return c ^ 0xFFFFFFFFu;
 }
 
+namespace {
+/// A file's text without its "saved:" and "checksum:" lines: what a save changed beyond its own time stamp.
+std::string withoutSaveStamp(const std::string& text) {
+  std::string out;
+  std::size_t start = 0;
+  while (start < text.size()) {
+    std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) end = text.size();
+    const std::string_view line(text.data() + start, end - start);
+    if (line.rfind("saved:", 0) != 0 && line.rfind(kChecksumKey, 0) != 0) out.append(line).push_back('\n');
+    start = end + 1;
+  }
+  return out;
+}
+}  // namespace
+
 std::string isoTimestampUtc() {
   const std::time_t now = std::time(nullptr);
   std::tm tm{};
@@ -532,7 +548,10 @@ CalibrationSaveResult saveCalibrationFile(const std::string& path, const Calibra
         good = false;
       }
     }
-    if (good) {
+    if (good && withoutSaveStamp(previous) == withoutSaveStamp(text)) {
+      // The same calibrations (only the save time and the checksum differ): the history is not rotated, so five
+      // no-op saves (save_calibration) do not flush the five backups.
+    } else if (good) {
       // Keep the last kCalibrationBackups good files: shift .bak.(k-1) -> .bak.k (each rename atomic), then copy the
       // current file to .bak (a copy, not a rename: the target must exist at every instant).
       for (int k = kCalibrationBackups; k > 1; --k) {

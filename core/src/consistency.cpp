@@ -173,14 +173,11 @@ UncertainTransform fuseEstimates(const UncertainTransform& T1, const UncertainTr
   return fuseImpl(T1, T2, cross_covariance);
 }
 
-LandmarkVerification verifyLandmark(const Vec3& measured, const Mat3& measured_covariance, const Vec3& landmark,
-                                    double landmark_rms, double confidence) {
-  checkFinite(measured, "measured point");
-  checkCovariance(measured_covariance, "measured point covariance");
-  checkFinite(landmark, "landmark");
-  if (!std::isfinite(landmark_rms) || landmark_rms < 0.0) {
+void checkLandmarkRequest(double landmark_rms, double confidence) {
+  if (!std::isfinite(landmark_rms) || landmark_rms < 0.0 || landmark_rms > kMaxLandmarkRms) {
     std::ostringstream s;
-    s << "landmark_rms must be finite and >= 0 (m), got " << landmark_rms;
+    s << "landmark_rms must be in [0, " << kMaxLandmarkRms << "] m, got " << landmark_rms
+      << (landmark_rms > kMaxLandmarkRms ? " (a landmark known that poorly verifies nothing: any tip is consistent)" : "");
     throw InvalidInputError(s.str());
   }
   if (!(confidence > 0.0 && confidence < 1.0)) {
@@ -188,6 +185,14 @@ LandmarkVerification verifyLandmark(const Vec3& measured, const Mat3& measured_c
     s << "confidence must be in (0, 1), got " << confidence;
     throw InvalidInputError(s.str());
   }
+}
+
+LandmarkVerification verifyLandmark(const Vec3& measured, const Mat3& measured_covariance, const Vec3& landmark,
+                                    double landmark_rms, double confidence) {
+  checkFinite(measured, "measured point");
+  checkCovariance(measured_covariance, "measured point covariance");
+  checkFinite(landmark, "landmark");
+  checkLandmarkRequest(landmark_rms, confidence);
   const double landmark_variance = landmark_rms * landmark_rms;
   LandmarkVerification v;
   v.confidence = confidence;

@@ -106,6 +106,7 @@ VerifyReply NavigationSession::verifyPoint(const VerifyRequest& req, Clock& cloc
   if (!req.landmark.allFinite()) throw InvalidInputError("field 'landmark' is not finite");
   VerifyReply reply;
   reply.confidence = req.confidence == 0.0 ? kDefaultConfidence : req.confidence;
+  checkLandmarkRequest(req.landmark_rms, reply.confidence);  // before the collection, not after it
   const double duration = session_checks::durationField(req.duration, 1.0, "duration");
   // Refused at once while the chain is not valid: a verification needs a chain the surgeon could use.
   const LookupResult now = graph_->tryLookup(req.image_frame, req.tip_frame);

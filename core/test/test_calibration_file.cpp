@@ -202,6 +202,25 @@ TEST(CalibrationFile, RepeatedSavesKeepThePreviousGoodFileAsBackup) {
   }
 }
 
+TEST(CalibrationFile, SavesThatChangeNothingDoNotRotateTheBackups) {
+  // save_calibration five times in a row must not push the last real change out of the five backups.
+  TempDir dir;
+  const std::string path = dir.path() + "/calibration.yaml";
+  for (int i = 1; i <= 3; ++i) saveCalibrationFile(path, sampleData(i));  // .bak = data 2, .bak.2 = data 1
+  const std::string bak1 = readAll(calibrationBackupPath(path, 1)), bak2 = readAll(calibrationBackupPath(path, 2));
+  for (int k = 0; k < 6; ++k) {
+    const CalibrationSaveResult r = saveCalibrationFile(path, sampleData(3));
+    EXPECT_FALSE(r.backup_updated) << "no-op save " << k;
+  }
+  EXPECT_EQ(readAll(calibrationBackupPath(path, 1)), bak1);
+  EXPECT_EQ(readAll(calibrationBackupPath(path, 2)), bak2);
+  EXPECT_EQ(::access(calibrationBackupPath(path, 3).c_str(), F_OK), -1);
+  expectEntriesEqual(sampleData(2), loadCalibrationFile(calibrationBackupPath(path, 1)), 1e-12);
+  // A real change rotates again.
+  EXPECT_TRUE(saveCalibrationFile(path, sampleData(4)).backup_updated);
+  expectEntriesEqual(sampleData(3), loadCalibrationFile(calibrationBackupPath(path, 1)), 1e-12);
+}
+
 TEST(CalibrationFile, CorruptMainIsRefusedAndTheBackupSurvivesAndLoads) {
   TempDir dir;
   const std::string path = dir.path() + "/calibration.yaml";

@@ -473,7 +473,11 @@ TEST(Landmark, BadInputNamesTheField) {
   bad(0, 0) = std::nan("");
   expectInvalidNaming([&] { verifyLandmark(p, bad, p, 1e-3); }, "measured point covariance");
   expectInvalidNaming([&] { verifyLandmark(p, -S, p, 1e-3); }, "measured point covariance");
-  for (double r : {-1e-3, std::nan(""), kInf}) expectInvalidNaming([&] { verifyLandmark(p, S, p, r); }, "landmark_rms");
+  // A landmark known to 1 km answers "consistent" for any tip: refused above 1 cm.
+  for (double r : {-1e-3, std::nan(""), kInf, 1e3, 0.0101}) {
+    expectInvalidNaming([&] { verifyLandmark(p, S, p, r); }, "landmark_rms");
+  }
+  EXPECT_NO_THROW(verifyLandmark(p, S, p, kMaxLandmarkRms));
   for (double c : {0.0, 1.0, 2.0, std::nan("")}) {
     expectInvalidNaming([&] { verifyLandmark(p, S, p, 1e-3, c); }, "confidence");
   }

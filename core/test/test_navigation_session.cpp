@@ -470,3 +470,20 @@ TEST(NavigationSession, ARegistrationItsResidualsContradictIsNotStoredUnlessForc
   EXPECT_GE(good.plausibility, 0.0);
   EXPECT_LT(good.plausibility, good.plausibility_limit);
 }
+
+TEST(NavigationSession, VerifyPointRefusesABadLandmarkRmsOrConfidenceBeforeCollecting) {
+  // Checked before the still window: a refused request takes no time (the clock never advances).
+  Fixture f;
+  f.sampleAll(Stamp(100.0));
+  FakeClock clock;
+  clock.t = Stamp(100.0);
+  VerifyRequest req;
+  req.tip_frame = "pointer_tip";
+  req.image_frame = "patient_ref";
+  req.landmark_rms = 1e3;
+  expectThrowsWith([&] { f.session.verifyPoint(req, clock); }, {"landmark_rms", "verifies nothing"});
+  req.landmark_rms = 1e-3;
+  req.confidence = 1.5;
+  expectThrowsWith([&] { f.session.verifyPoint(req, clock); }, {"confidence"});
+  EXPECT_EQ(clock.wall, 0.0);
+}

@@ -119,6 +119,12 @@ struct LandmarkVerification {
   bool consistent = true;      ///< distance <= bound
 };
 
+/// The largest landmark_rms a verification takes (m): a landmark known to worse than 1 cm verifies nothing.
+constexpr double kMaxLandmarkRms = 0.01;
+/// Refuses a landmark_rms outside [0, kMaxLandmarkRms] or a confidence outside (0, 1), naming the field
+/// (InvalidInputError): verify_point checks it before it collects.
+void checkLandmarkRequest(double landmark_rms, double confidence);
+
 /// Verifies a measured point (position in m and 3x3 covariance in m^2, both in the landmark's frame) against
 /// a known landmark position (m) whose own error is isotropic with 3-D RMS landmark_rms (m), covariance
 /// (landmark_rms^2 / 3) I, independent of the measurement. The difference then has covariance
