@@ -11,6 +11,21 @@ NODE = "/surgnav"
 SIM = "/surgnav_sim_tracker"
 
 
+def start(node_name, description):
+    """The common start of a simulated-device session: --out (the output directory, created) and --seed, then
+    rospy.init_node(node_name). Returns the parsed arguments."""
+    import argparse
+    import os
+    import rospy
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--out", default="/tmp/surgnav_demo")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(rospy.myargv()[1:])
+    os.makedirs(args.out, exist_ok=True)
+    rospy.init_node(node_name, disable_signals=True)
+    return args
+
+
 def fail(msg):
     """Ends the session with "DEMO FAILED: <msg>" and exit status 1."""
     print("DEMO FAILED: " + msg, flush=True)

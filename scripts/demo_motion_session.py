@@ -16,7 +16,6 @@ and a plot of error and bound against speed.
 Exit status 0 only if (b) has >= 95 % inside at every band, the offset is within 1 ms of the truth, and every band
 has enough samples. Started by scripts/run_demo.sh (SCENARIO=motion).
 """
-import argparse
 import math
 import os
 import sys
@@ -212,12 +211,7 @@ def write_outputs(out_dir, results):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="/tmp/surgnav_demo")
-    ap.add_argument("--seed", type=int, default=1)
-    args = ap.parse_args()
-    os.makedirs(args.out, exist_ok=True)
-    rospy.init_node("surgnav_motion_demo", disable_signals=True)
+    args = dc.start("surgnav_motion_demo", __doc__.splitlines()[0])
     bounds, lock = [], threading.Lock()
 
     def on_bound(m):

@@ -14,7 +14,6 @@ Exit status 0 only if at least 90 % of the lesion lookups are inside their 95 % 
 and it lies inside its predicted covariance (d^2 below chi2inv(0.999, 8)). Started by scripts/run_demo.sh
 (SCENARIO=us).
 """
-import argparse
 import math
 import os
 import sys
@@ -142,12 +141,7 @@ def calibration_error(r):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="/tmp/surgnav_demo")
-    ap.add_argument("--seed", type=int, default=1)
-    args = ap.parse_args()
-    os.makedirs(args.out, exist_ok=True)
-    rospy.init_node("surgnav_us_demo", disable_signals=True)
+    args = dc.start("surgnav_us_demo", __doc__.splitlines()[0])
     rospy.wait_for_service(NODE + "/calibrate_us_probe", timeout=60)
     calibrate = rospy.ServiceProxy(NODE + "/calibrate_us_probe", CalibrateUsProbe)
     nav = Client(node=NODE, timeout=60)  # the python client (surgnav.client): numpy in and out

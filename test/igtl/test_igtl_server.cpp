@@ -10,6 +10,7 @@
 #include <mutex>
 
 #include "igtl_test_client.h"
+#include "igtl_test_sinks.h"
 #include "surgnav/igtl/igtl_server.h"
 
 using namespace surgnav;
@@ -20,21 +21,7 @@ using igtl_test::waitFor;
 namespace {
 
 /// Collects what on_points delivers.
-struct PointSink {
-  std::mutex mutex;
-  std::condition_variable arrived;
-  std::vector<IgtlPointList> lists;
-
-  void operator()(const IgtlPointList& l) {
-    std::lock_guard<std::mutex> lock(mutex);
-    lists.push_back(l);
-    arrived.notify_all();
-  }
-  bool waitCount(std::size_t n, double timeout_s = 3.0) {
-    std::unique_lock<std::mutex> lock(mutex);
-    return arrived.wait_for(lock, std::chrono::duration<double>(timeout_s), [&] { return lists.size() >= n; });
-  }
-};
+using PointSink = igtl_test::PointLists;
 
 IgtlServer::Options quietOptions() {
   IgtlServer::Options o;
