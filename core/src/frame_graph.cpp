@@ -133,6 +133,11 @@ FrameId FrameGraph::frameId(const std::string& name) const {
 
 bool FrameGraph::hasFrame(const std::string& name) const { return frameId(name) != kNoFrame; }
 
+std::size_t FrameGraph::frameCount() const {
+  std::shared_lock<std::shared_mutex> lock(topology_mutex_);
+  return frames_.size();
+}
+
 std::string FrameGraph::frameName(FrameId id) const {
   std::shared_lock<std::shared_mutex> lock(topology_mutex_);
   if (id < 0 || static_cast<std::size_t>(id) >= frames_.size()) {

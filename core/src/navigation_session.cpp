@@ -131,7 +131,7 @@ SampleOutcome NavigationSession::ingest(std::size_t index, const TrackerMessage&
   RigidPose T;
   const SampleOutcome outcome = body.ingest(*graph_, m, &T, device.timeSigma());
   if (outcome == SampleOutcome::Accepted) {
-    pivot_.add(body.config().frame, T);
+    pivot_.add(body.config().frame, T, m.stamp);
     record(index, m.stamp, T);
     listener_.bodySample(index, body.config(), m.stamp, T);
   }

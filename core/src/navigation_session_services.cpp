@@ -166,6 +166,10 @@ PivotReply NavigationSession::calibratePivot(const PivotRequest& req, const std:
       reply.message = "collecting poses of '" + req.tool_frame + "': pivot the tool, then call STOP_AND_SOLVE";
       return reply;
     case static_cast<int>(PivotAction::StopAndSolve):
+      if (pivot_.expired()) {
+        reply.message = "the collection had stopped itself after " +
+                        fmt(PivotCollector::kDefaultMaxDuration) + " s (nobody stopped it); ";
+      }
       poses = pivot_.stop(req.tool_frame);
       break;
     case static_cast<int>(PivotAction::Cancel):
@@ -188,7 +192,7 @@ PivotReply NavigationSession::calibratePivot(const PivotRequest& req, const std:
   reply.result = pivotCalibration(poses, options);
   const PivotCalibrationResult& r = *reply.result;
   std::ostringstream msg;
-  msg << "pivot calibration of '" << req.tool_frame << "': tip offset " << r.tip_offset.norm() * 1e3
+  msg << reply.message << "pivot calibration of '" << req.tool_frame << "': tip offset " << r.tip_offset.norm() * 1e3
       << " mm, residual " << r.residual_rms * 1e3 << " mm RMS, " << r.poses_used << " poses used, "
       << r.poses_rejected << " rejected, spread " << r.angular_spread * 180.0 / M_PI << " deg";
   for (const std::string& w : r.warnings) msg << "; warning: " << w;
@@ -205,6 +209,19 @@ PivotReply NavigationSession::calibratePivot(const PivotRequest& req, const std:
 std::string NavigationSession::setTransform(StaticEdge edge, bool store, const std::string& caller) {
   checkFrameName(edge.parent, "field 'parent_frame'");
   checkFrameName(edge.child, "field 'child_frame'");
+  // A static edge farther than any tracked body may be (max_distance) is a unit error, not a scene.
+  const double distance = edge.transform().translation().norm();
+  if (distance > kMaxStaticTranslation) {
+    throw InvalidInputError("set_transform '" + edge.parent + "' -> '" + edge.child + "': translation " + fmt(distance) +
+                            " m exceeds max_distance " + fmt(kMaxStaticTranslation) +
+                            " m (millimetres in a metre scene?)");
+  }
+  // Every frame is republished on /tf_static and replayed to each new Slicer client: their number is capped.
+  if (!graph_->hasFrame(edge.child) && graph_->frameCount() >= kMaxFrames) {
+    throw InvalidInputError("set_transform '" + edge.parent + "' -> '" + edge.child + "': the graph holds " +
+                            std::to_string(graph_->frameCount()) + " frames, the most it takes (" +
+                            std::to_string(kMaxFrames) + "): replace an edge instead of adding frames");
+  }
   edge.provenance = session_checks::provenanceNow("set_transform", 0, 0.0);
   return write("set_transform", caller, edge, store);
 }

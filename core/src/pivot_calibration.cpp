@@ -305,35 +305,53 @@ void PivotCollector::start(const std::string& tool) {
   tool_ = tool;
   poses_.clear();
   dropped_ = 0;
+  first_ = Stamp();
+  expired_ = false;
 }
 
-void PivotCollector::add(const std::string& tool, const RigidPose& T) {
+void PivotCollector::add(const std::string& tool, const RigidPose& T, Stamp stamp) {
   if (!running_.load(std::memory_order_acquire)) return;
   std::lock_guard<std::mutex> lock(mutex_);
   if (!running_ || tool != tool_) return;
+  if (stamp > Stamp()) {
+    if (first_.isZero()) first_ = stamp;
+    if (stamp - first_ > max_duration_) {
+      running_ = false;
+      expired_ = true;
+      return;
+    }
+  }
   if (poses_.size() >= max_poses_) {
-    poses_.erase(poses_.begin());
+    poses_.pop_front();
     ++dropped_;
   }
   poses_.push_back(T);
 }
 
+bool PivotCollector::expired() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return expired_;
+}
+
 void PivotCollector::requireRunning(const std::string& tool) const {
-  if (!running_) throw InvalidInputError("no pivot collection is running (call START first)");
+  if (!running_ && !expired_) throw InvalidInputError("no pivot collection is running (call START first)");
   if (tool != tool_) throw InvalidInputError("the running collection is of '" + tool_ + "', not '" + tool + "'");
 }
 
 std::vector<RigidPose> PivotCollector::snapshot(const std::string& tool) const {
   std::lock_guard<std::mutex> lock(mutex_);
   requireRunning(tool);
-  return poses_;
+  return std::vector<RigidPose>(poses_.begin(), poses_.end());
 }
 
 std::vector<RigidPose> PivotCollector::stop(const std::string& tool) {
   std::lock_guard<std::mutex> lock(mutex_);
   requireRunning(tool);
   running_ = false;
-  return std::move(poses_);
+  expired_ = false;
+  std::vector<RigidPose> out(poses_.begin(), poses_.end());
+  poses_.clear();
+  return out;
 }
 
 bool PivotCollector::running() const {

@@ -487,3 +487,21 @@ TEST(NavigationSession, VerifyPointRefusesABadLandmarkRmsOrConfidenceBeforeColle
   expectThrowsWith([&] { f.session.verifyPoint(req, clock); }, {"confidence"});
   EXPECT_EQ(clock.wall, 0.0);
 }
+
+TEST(NavigationSession, SetTransformRefusesAbsurdDistancesAndEndlessFrames) {
+  Fixture f;
+  StaticEdge e("ct", "lesion", UncertainTransform(Mat3::Identity(), Vec3(120.0, 0.0, 0.0)));  // 120 mm typed as m
+  expectThrowsWith([&] { f.session.setTransform(e, false, "/test"); }, {"'lesion'", "120 m", "max_distance 10 m"});
+  EXPECT_FALSE(f.session.graph().hasFrame("lesion"));
+  // Frames created without store until the cap; then refused by name, while replacing an edge still works.
+  const std::size_t start = f.session.graph().frameCount();
+  for (std::size_t k = start; k < NavigationSession::kMaxFrames; ++k) {
+    f.session.setTransform(StaticEdge("ct", "f" + std::to_string(k), UncertainTransform()), false, "/test");
+  }
+  EXPECT_EQ(f.session.graph().frameCount(), NavigationSession::kMaxFrames);
+  expectThrowsWith([&] { f.session.setTransform(StaticEdge("ct", "one_more", UncertainTransform()), false, "/test"); },
+                   {"'one_more'", "the most it takes (1000)"});
+  const std::string last = "f" + std::to_string(NavigationSession::kMaxFrames - 1);
+  EXPECT_NO_THROW(f.session.setTransform(StaticEdge("ct", last, UncertainTransform(Mat3::Identity(), Vec3(0.01, 0, 0))),
+                                         false, "/test"));
+}

@@ -96,6 +96,23 @@ TEST(PivotCollector, CollectsOnlyItsToolBetweenStartAndStop) {
   EXPECT_FALSE(c.running());
 }
 
+TEST(PivotCollector, ACollectionNobodyStopsStopsItselfAndKeepsWhatItHolds) {
+  // Started and forgotten: at 1 kHz the poses stop at max_duration (here 2 s), the ring keeps the newest max_poses.
+  PivotCollector c(1000, 2.0);
+  c.start("pointer");
+  for (int k = 0; k <= 5000; ++k) c.add("pointer", RigidPose{Mat3::Identity(), Vec3(k, 0, 0)}, Stamp(100.0 + 1e-3 * k));
+  EXPECT_TRUE(c.expired());
+  EXPECT_FALSE(c.running());
+  const std::vector<RigidPose> held = c.snapshot("pointer");
+  ASSERT_EQ(held.size(), 1000u);
+  EXPECT_EQ(held.back().t.x(), 2000.0);  // the last pose within 2 s of the first
+  EXPECT_EQ(held.front().t.x(), 1001.0);
+  EXPECT_EQ(c.dropped(), 1001u);
+  EXPECT_EQ(c.stop("pointer").size(), 1000u);
+  EXPECT_FALSE(c.expired());
+  EXPECT_THROW(c.stop("pointer"), InvalidInputError);  // stopped: nothing runs any more
+}
+
 TEST(TransformAverage, MeanCovarianceAndSpreadOfASampledRelation) {
   // Samples of one relation with zero-mean perturbations (message convention): the mean is the truth to within
   // the perturbations, the covariance is the per-sample one plus the scatter of the mean, the spreads are RMS.

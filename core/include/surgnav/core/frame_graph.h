@@ -186,6 +186,8 @@ class FrameGraph {
   /// The name of a frame id (also of a removed frame). Throws UnknownFrameError for an id never issued.
   std::string frameName(FrameId id) const;
   bool hasFrame(const std::string& name) const;
+  /// Frames ever created (the ids issued, removed ones included).
+  std::size_t frameCount() const;
 
   /// Adds the static (or, with edge.placeholder, placeholder) edge parent -> child (edge.T as it is); frames are
   /// created when new. TreeStructureError naming both frames when child already has a parent or when parent is child

@@ -100,6 +100,9 @@ class NavigationSession {
   static constexpr double kMaxDuration = 60.0;
   /// Waits (collect_point, verify_point, capture_relation) running at once.
   static constexpr int kMaxLongCalls = 4;
+  /// set_transform: the largest translation (m, as a tracked body's default max_distance) and the most frames.
+  static constexpr double kMaxStaticTranslation = 10.0;
+  static constexpr std::size_t kMaxFrames = 1000;
   /// A captured relation is stored only when it held this still over its window (RMS, m and rad).
   static constexpr double kCaptureMaxTranslationSpread = 1e-3;
   static constexpr double kCaptureMaxRotationSpread = 0.01;

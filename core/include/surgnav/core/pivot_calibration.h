@@ -57,10 +57,12 @@
 #pragma once
 
 #include <atomic>
+#include <deque>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include "surgnav/core/time.h"
 #include "surgnav/core/types.h"
 #include "surgnav/core/uncertain_transform.h"
 
@@ -130,12 +132,18 @@ double chi3Median();
 class PivotCollector {
  public:
   static constexpr std::size_t kDefaultMaxPoses = 100000;
-  explicit PivotCollector(std::size_t max_poses = kDefaultMaxPoses) : max_poses_(max_poses) {}
+  static constexpr double kDefaultMaxDuration = 300.0;  ///< s: a collection nobody stops stops itself
+  explicit PivotCollector(std::size_t max_poses = kDefaultMaxPoses, double max_duration = kDefaultMaxDuration)
+      : max_poses_(max_poses), max_duration_(max_duration) {}
 
   /// Starts collecting poses of `tool`; InvalidInputError when a collection is already running.
   void start(const std::string& tool);
-  /// Adds a pose when a collection of `tool` is running (cheap no-op otherwise).
-  void add(const std::string& tool, const RigidPose& T_tracker_tool);
+  /// Adds a pose when a collection of `tool` is running (cheap no-op otherwise). A ring: beyond max_poses the
+  /// oldest goes, in O(1) on the tracker thread. A pose stamped more than max_duration after the first stops the
+  /// collection (expired(); STOP_AND_SOLVE still returns what it holds). stamp 0: no time rule.
+  void add(const std::string& tool, const RigidPose& T_tracker_tool, Stamp stamp = Stamp());
+  /// The running collection stopped itself at max_duration.
+  bool expired() const;
   /// The poses so far, leaving the collection running; InvalidInputError when none of `tool` is running.
   std::vector<RigidPose> snapshot(const std::string& tool) const;
   /// Stops and returns the poses; InvalidInputError when none of `tool` is running.
@@ -147,9 +155,12 @@ class PivotCollector {
   void requireRunning(const std::string& tool) const;
   mutable std::mutex mutex_;
   std::size_t max_poses_;
+  double max_duration_;
+  Stamp first_;
+  bool expired_ = false;
   std::atomic<bool> running_{false};  // read without the lock by add() (the tracker thread, per sample)
   std::string tool_;
-  std::vector<RigidPose> poses_;
+  std::deque<RigidPose> poses_;
   std::size_t dropped_ = 0;
 };
 
