@@ -146,6 +146,11 @@ void checkJointSample(const std::vector<std::string>& names, const std::vector<d
     throw InvalidInputError("joint sample has " + std::to_string(names.size()) + " names but " +
                             std::to_string(positions.size()) + " positions");
   }
+  // Checked before the names are copied and sorted on the tracker thread: 1e5 names stalled every body.
+  if (names.size() > kMaxJointSampleSize) {
+    throw InvalidInputError("joint sample has " + std::to_string(names.size()) + " joints, more than the " +
+                            std::to_string(kMaxJointSampleSize) + " a JointState may carry");
+  }
   std::vector<std::string> sorted = names;
   std::sort(sorted.begin(), sorted.end());
   const auto twice = std::adjacent_find(sorted.begin(), sorted.end());

@@ -137,11 +137,17 @@ TEST(KinematicEdges, AMissingOrNanJointIsMissingAndBadMessagesAreNamed) {
   // Names and positions of different lengths; a duplicate; stamp 0; a future stamp: rejected, nothing changes.
   EXPECT_EQ(arm.insert(*f.graph, 10.05, kJoints, {0.1, 0.2}, &problem), JointStateOutcome::Rejected);
   EXPECT_NE(problem.find("6"), std::string::npos) << problem;
+  // 1e5 joints: refused before they are copied and sorted (they stalled every body on the tracker thread).
+  std::vector<std::string> many(100000);
+  for (std::size_t i = 0; i < many.size(); ++i) many[i] = "j" + std::to_string(i);
+  EXPECT_EQ(arm.insert(*f.graph, 10.05, many, std::vector<double>(many.size(), 0.0), &problem),
+            JointStateOutcome::Rejected);
+  EXPECT_NE(problem.find("more than the 1000"), std::string::npos) << problem;
   EXPECT_EQ(arm.insert(*f.graph, 0.0, kJoints, q(1.0), &problem), JointStateOutcome::Rejected);
   EXPECT_EQ(arm.insert(*f.graph, 99.0, kJoints, q(1.0), &problem), JointStateOutcome::Rejected);
   EXPECT_NE(problem.find("ahead of the clock"), std::string::npos) << problem;
   EXPECT_TRUE(f.graph->tryLookup("tracker", "probe_tip").ok());
-  EXPECT_EQ(arm.health(f.graph->now()).rejected, 3u);
+  EXPECT_EQ(arm.health(f.graph->now()).rejected, 4u);
   EXPECT_EQ(arm.health(f.graph->now()).lost, 2u);
 }
 

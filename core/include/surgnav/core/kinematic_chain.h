@@ -77,8 +77,10 @@ struct ChainJoint {
   bool movable() const { return type != JointType::kFixed; }
 };
 
+/// The most joints one JointState may carry (a whole robot cell has a few dozen).
+constexpr std::size_t kMaxJointSampleSize = 1000;
 /// Checks a sensor_msgs/JointState-style sample: as many names as positions (InvalidInputError naming both
-/// lengths) and no name given twice (InvalidInputError naming the joint).
+/// lengths), at most kMaxJointSampleSize of them, and no name given twice (InvalidInputError naming the joint).
 void checkJointSample(const std::vector<std::string>& names, const std::vector<double>& positions);
 
 class KinematicChain {
