@@ -7,9 +7,21 @@
 #include <string>
 #include <vector>
 
+#include <gtest/gtest.h>
+
+#include "igtl_test_client.h"
 #include "surgnav/igtl/igtl_server.h"
 
 namespace igtl_test {
+
+/// The server still serves `client`: a STRING sent now arrives with `text`.
+inline ::testing::AssertionResult stillServes(surgnav::IgtlServer& server, Client& client, const std::string& text) {
+  server.sendString("Alive", text, surgnav::IgtlStamp{});
+  const auto m = client.receive();
+  if (!m) return ::testing::AssertionFailure() << "nothing arrived (expected '" << text << "')";
+  if (m->text != text) return ::testing::AssertionFailure() << "'" << m->text << "' arrived, expected '" << text << "'";
+  return ::testing::AssertionSuccess();
+}
 
 struct PointLists {
   std::mutex mutex;

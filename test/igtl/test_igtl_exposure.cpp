@@ -153,9 +153,6 @@ TEST(IgtlExposure, MaxClientsRefusesTheExtraOneAtOnceAndLogsIt) {
   ASSERT_TRUE(waitFor([&] { return server.stats().clients_reaped == 1; }));
   Client c(server.port());
   ASSERT_TRUE(waitFor([&] { return server.clientCount() == 2; }));
-  server.sendString("Alive", "new one", IgtlStamp{});
-  const auto m = c.receive();
-  ASSERT_TRUE(m);
-  EXPECT_EQ(m->text, "new one");
+  ASSERT_TRUE(stillServes(server, c, "new one"));
   EXPECT_EQ(server.stats().clients_refused_full, 1u);
 }

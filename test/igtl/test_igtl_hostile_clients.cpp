@@ -97,10 +97,7 @@ TEST(IgtlHostileClients, ThreeHundredIdleAndFortyHugeHeadersStayBoundedAndTheGoo
   expectStreams(server, good, 2000);
   Client late(server.port());  // and a new one gets in once the flood is gone
   ASSERT_TRUE(waitFor([&] { return server.clientCount() == 2; }));
-  server.sendString("Alive", "after the flood", IgtlStamp{});
-  const auto m = late.receive();
-  ASSERT_TRUE(m);
-  EXPECT_EQ(m->text, "after the flood");
+  ASSERT_TRUE(stillServes(server, late, "after the flood"));
 }
 
 TEST(IgtlHostileClients, HeadersClaimingHugeBodiesAllocateNothingAndCloseAtOnce) {
@@ -210,10 +207,7 @@ TEST(IgtlHostileClients, AClientStoppingMidMessageIsClosedAtTheDeadlineAnIdleOne
 
   std::this_thread::sleep_for(std::chrono::milliseconds(500));  // well past the deadline
   EXPECT_EQ(server.clientCount(), 1u) << "a client idle between messages was closed";
-  server.sendString("Alive", "idle is fine", IgtlStamp{});
-  const auto r = idle.receive();
-  ASSERT_TRUE(r);
-  EXPECT_EQ(r->text, "idle is fine");
+  ASSERT_TRUE(stillServes(server, idle, "idle is fine"));
   ::close(half_header);
   ::close(half_body);
 }

@@ -111,10 +111,7 @@ TEST(IgtlWire, InvalidBytesInNamesAreReplacedWithAWarningAndTheClientStays) {
   EXPECT_EQ(points.at(0).points.at(0).name, "F" + kReplacement + "-" + kReplacement);
   EXPECT_EQ(log.warningsWith("replaced by U+FFFD"), 2u) << log.allWarnings();
   EXPECT_EQ(server.clientCount(), 1u);
-  server.sendString("Alive", "still here", IgtlStamp{});
-  const auto r = client.receive();
-  ASSERT_TRUE(r);
-  EXPECT_EQ(r->text, "still here");
+  ASSERT_TRUE(stillServes(server, client, "still here"));
 }
 
 TEST(IgtlWire, NonFinitePositionsSkipTheListNotTheClient) {
